@@ -9,6 +9,7 @@ deviation, so ``blur_radius_px = sigma``. The kernel is the sampled Gaussian on 
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
@@ -16,6 +17,7 @@ from kornia.filters import get_motion_kernel2d
 from torch import nn
 
 from fcndepth.augment.filtering import (
+    AxisTile,
     apply_last_axis,
     apply_rows,
     axis_tiles,
@@ -25,6 +27,8 @@ from fcndepth.augment.filtering import (
     separable_filter,
 )
 from fcndepth.augment.params import check_range
+from fcndepth.augment.planes import TILE as PLANE_TILE
+from fcndepth.augment.planes import check_layout, correlate_planes, disk_blur_planes, use_planes
 from fcndepth.checks import check_image
 
 GAUSSIAN_TRUNCATE = 4.0
@@ -100,37 +104,50 @@ def gaussian_blur(image: torch.Tensor, radius_px: float, border_type: str = "rep
 
 def gaussian_blur_unchecked(image: torch.Tensor, sigma: float, border_type: str, step: int) -> torch.Tensor:
     """Return the Gaussian blur of ``image`` evaluated every ``step`` pixels and interpolated (no input checks)."""
-    radius = int(GAUSSIAN_TRUNCATE * sigma + 0.5)
     h, w = image.shape[-2:]
-    support = CUBIC_SUPPORT
-    out = image
-    spacings = []
-    for n, apply in ((w, apply_last_axis), (h, apply_rows)):
-        if step > 1:
-            count = 1 + math.ceil((n - 1) / step)
-            spacing = (n - 1) / (count - 1)
-            # Samples run `support` steps past both ends (blur of the border-extended image), so that the
-            # interpolation back never reads a replicated sample.
-            positions = spacing * torch.arange(-support, count + support, dtype=torch.float64)
-        else:
-            spacing, positions = 1.0, torch.arange(n, dtype=torch.float64)
-        # Taps normalised to sum 1 at each output (the sampled, normalised kernel of scipy and ImageNet-C), less
-        # 1e-6 so that float rounding cannot push a blurred [0, 1] image above 1 (far below one 8-bit level).
-        tiles = axis_tiles(_gaussian(sigma), radius, n, positions, border_type, blur_tile(radius, step),
-                           image.dtype, image.device, row_sum=1 - 1e-6)
-        out = apply(out, tiles)
-        spacings.append(spacing)
+    tiles_w, spacing_w = blur_tiles(float(sigma), w, step, border_type, image.dtype, image.device)
+    tiles_h, spacing_h = blur_tiles(float(sigma), h, step, border_type, image.dtype, image.device)
+    out = apply_rows(apply_last_axis(image, tiles_w), tiles_h)
     if step > 1:
         # Cubic interpolation back to full size, as two more banded products (torch's upsample is far slower);
         # cubics overshoot a little, so the last product clamps to [0, 1].
-        h_tiles = axis_tiles(catmull_rom, support, out.shape[-2], torch.arange(h, dtype=torch.float64) /
-                             spacings[1] + support, "replicate", UPSAMPLE_TILE_PER_STEP * step, image.dtype,
-                             image.device)
-        w_tiles = axis_tiles(catmull_rom, support, out.shape[-1], torch.arange(w, dtype=torch.float64) /
-                             spacings[0] + support, "replicate", UPSAMPLE_TILE_PER_STEP * step, image.dtype,
-                             image.device)
-        out = apply_last_axis(apply_rows(out, h_tiles), w_tiles, clamp_unit=True)
+        up_h = upsample_tiles(h, out.shape[-2], spacing_h, step, image.dtype, image.device)
+        up_w = upsample_tiles(w, out.shape[-1], spacing_w, step, image.dtype, image.device)
+        out = apply_last_axis(apply_rows(out, up_h), up_w, clamp_unit=True)
     return out
+
+
+@functools.lru_cache(maxsize=128)
+def blur_tiles(sigma: float, n: int, step: int, border_type: str, dtype: torch.dtype, device: torch.device
+               ) -> tuple[list[AxisTile], float]:
+    """Return the tiles of one axis of the Gaussian blur sampled every ``step`` pixels, and the sample spacing.
+
+    Cached: a sweep blurs every batch with the same few radii and sizes, and building the matrices costs about
+    as much as applying them at 128×416.
+    """
+    radius = int(GAUSSIAN_TRUNCATE * sigma + 0.5)
+    if step > 1:
+        count = 1 + math.ceil((n - 1) / step)
+        spacing = (n - 1) / (count - 1)
+        # Samples run `support` steps past both ends (blur of the border-extended image), so that the
+        # interpolation back never reads a replicated sample.
+        positions = spacing * torch.arange(-CUBIC_SUPPORT, count + CUBIC_SUPPORT, dtype=torch.float64)
+    else:
+        spacing, positions = 1.0, torch.arange(n, dtype=torch.float64)
+    # Taps normalised to sum 1 at each output (the sampled, normalised kernel of scipy and ImageNet-C), less
+    # 1e-6 so that float rounding cannot push a blurred [0, 1] image above 1 (far below one 8-bit level).
+    tiles = axis_tiles(_gaussian(sigma), radius, n, positions, border_type, blur_tile(radius, step), dtype, device,
+                       row_sum=1 - 1e-6)
+    return tiles, spacing
+
+
+@functools.lru_cache(maxsize=128)
+def upsample_tiles(n: int, n_samples: int, spacing: float, step: int, dtype: torch.dtype, device: torch.device
+                   ) -> list[AxisTile]:
+    """Return the tiles of the Catmull-Rom interpolation from ``n_samples`` samples back to ``n`` pixels (cached)."""
+    positions = torch.arange(n, dtype=torch.float64) / spacing + CUBIC_SUPPORT
+    return axis_tiles(catmull_rom, CUBIC_SUPPORT, n_samples, positions, "replicate", UPSAMPLE_TILE_PER_STEP * step,
+                      dtype, device)
 
 
 def blur_tile(radius: int, step: int) -> int:
@@ -177,10 +194,19 @@ def motion_blur(
     Returns:
         (B, 3, H, W) blurred image.
     """
-    check_image(image, "image")
+    fast = use_planes(image)
+    # The OpenCV engine checks the value range plane by plane during its pass; the layout is checked here.
+    if fast:
+        check_layout(image, "image")
+    else:
+        check_image(image, "image")
     if int(check_range(length_px, "length_px", 1.0)) == 1:
+        if fast:
+            check_image(image, "image")
         return image.clone()
     kernel = motion_kernel(length_px, angle_deg, image.dtype, image.device)
+    if fast:
+        return correlate_planes(image, kernel, border_type, clamp_unit=True, check_name="image")
     return filter2d_auto(image, kernel, border_type).clamp(0.0, 1.0)
 
 
@@ -215,11 +241,22 @@ def defocus_blur(
     Returns:
         (B, 3, H, W) blurred image.
     """
-    check_image(image, "image")
+    fast = use_planes(image)
+    if fast:
+        check_layout(image, "image")
+    else:
+        check_image(image, "image")
     if check_range(radius_px, "radius_px", 0.0) == 0 and check_range(alias_sigma_px, "alias_sigma_px", 0.0) == 0:
+        if fast:
+            check_image(image, "image")
         return image.clone()
     check_border_type(border_type)
     kernel = disk_kernel(radius_px, alias_sigma_px, image.dtype, image.device)
+    if fast:
+        if max(kernel.shape) <= PLANE_TILE:
+            return correlate_planes(image, kernel, border_type, clamp_unit=True, check_name="image")
+        smooth = gaussian_kernel1d(check_range(alias_sigma_px, "alias_sigma_px", 0.0))
+        return disk_blur_planes(image, float(radius_px), smooth, border_type, check_name="image")
     return fft_filter2d(image, kernel, border_type).clamp(0.0, 1.0)
 
 

@@ -110,7 +110,9 @@ def reference_for(
     if kind == "PairMotionBlur":
         from fcndepth.augment.blur import motion_kernel
 
-        angle = 0.0 if c.angle_deg is None else c.angle_deg
+        # The angle ours draws first from the same seed: a line at a general angle has about twice the non-zero
+        # taps of the horizontal one, and OpenCV's direct filter visits only those.
+        angle = c.sample(1, torch.empty(0), torch.Generator().manual_seed(seed))["angle_deg"]
         k = motion_kernel(c.length_px, angle, torch.float64, torch.device("cpu")).numpy()
         return "OpenCV filter2D", _cv2_filter(k)
     if kind == "PairDefocusBlur":

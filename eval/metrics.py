@@ -27,11 +27,12 @@ Everything is computed in float64.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import torch
-import torch.nn.functional as F
 
 from fcndepth.checks import check_shape
 from fcndepth.errors import ConfigError, DataError, ShapeError
@@ -87,23 +88,32 @@ def metric_rows(results: Mapping[str, Mapping[str, float]], names: Sequence[str]
     return [{"metric": metric_label(n), **{model: r.get(n) for model, r in results.items()}} for n in names]
 
 
-def crop_mask(height: int, width: int, crop: str, device: torch.device | None = None) -> torch.Tensor:
-    """Return the (H, W) bool mask of an evaluation crop (see the module docstring for the fractions).
+def crop_box(height: int, width: int, crop: str) -> tuple[int, int, int, int]:
+    """Return the rows ``[r0, r1)`` and columns ``[c0, c1)`` of an evaluation crop (module docstring).
 
     Raises:
         ConfigError: on an unknown crop name.
     """
     if crop not in CROPS:
         raise ConfigError(f"metrics crop: unknown {crop!r}; known: {', '.join(CROPS)}")
-    mask = torch.zeros(height, width, dtype=torch.bool, device=device)
     spec = CROPS[crop]
     if spec is None:
-        mask[:] = True
-    elif spec == "bottom_half":
-        mask[height // 2 :] = True
-    else:
-        a, b, c, d = spec
-        mask[int(a * height) : int(b * height), int(c * width) : int(d * width)] = True
+        return 0, height, 0, width
+    if spec == "bottom_half":
+        return height // 2, height, 0, width
+    a, b, c, d = spec
+    return int(a * height), int(b * height), int(c * width), int(d * width)
+
+
+def crop_mask(height: int, width: int, crop: str, device: torch.device | None = None) -> torch.Tensor:
+    """Return the (H, W) bool mask of an evaluation crop (see the module docstring for the fractions).
+
+    Raises:
+        ConfigError: on an unknown crop name.
+    """
+    r0, r1, c0, c1 = crop_box(height, width, crop)
+    mask = torch.zeros(height, width, dtype=torch.bool, device=device)
+    mask[r0:r1, c0:c1] = True
     return mask
 
 
@@ -121,69 +131,171 @@ def _check_range(min_depth_m: float, max_depth_m: float) -> tuple[float, float]:
     return lo, hi
 
 
-def error_sums(
-    pred: torch.Tensor,
-    gt: torch.Tensor,
-    valid: torch.Tensor,
-    min_depth_m: float = 1e-3,
-    max_depth_m: float = 80.0,
-    crop: str = "none",
-    median_scaling: bool = False,
-) -> dict[str, torch.Tensor]:
-    """Return per-image float64 sums (keys ``_SUM_KEYS``) and ``scale`` (B,), the median ratio or 1.
+def _bilinear_axis(n_in: int, n_out: int, index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Return the two source indices and the weight of the second along one axis of a bilinear resize.
+
+    The rule of ``F.interpolate(mode="bilinear", align_corners=False)`` (half-pixel centres, OpenCV's
+    ``INTER_LINEAR``): output ``i`` reads source ``max(0, (i + 0.5) * n_in / n_out - 0.5)``.
+    """
+    src = ((index.to(torch.float64) + 0.5) * (n_in / n_out) - 0.5).clamp_min(0.0)
+    lo = src.floor().long().clamp_max(n_in - 1)
+    hi = (lo + 1).clamp_max(n_in - 1)
+    return lo, hi, src - lo
+
+
+def sample_bilinear(pred: torch.Tensor, size: tuple[int, int], b: torch.Tensor, y: torch.Tensor, x: torch.Tensor
+                    ) -> torch.Tensor:
+    """Return ``F.interpolate(pred, size, mode="bilinear", align_corners=False)[b, 0, y, x]`` without resizing.
+
+    Only the counted pixels are interpolated (a KITTI frame counts a few percent of its pixels), in float64.
 
     Args:
-        pred: (B, 1, h, w) predicted depth in metres; resized bilinearly to gt's H×W where it differs.
-        gt: (B, 1, H, W) ground-truth depth in metres.
-        valid: (B, 1, H, W) bool, True where gt is measured.
-        min_depth_m: gt must exceed this; predictions are clamped up to it.
-        max_depth_m: gt must be below this; predictions are clamped down to it.
-        crop: ``none``, ``garg``, ``eigen`` or ``bottom_half``.
-        median_scaling: scale each image's prediction by median(gt) / median(pred) over counted pixels.
+        pred: (B, 1, h, w) float64 predictions.
+        size: the (H, W) of the resize.
+        b, y, x: (N,) long indices of the output pixels to compute.
+    """
+    h, w = pred.shape[-2:]
+    y0, y1, wy = _bilinear_axis(h, size[0], y)
+    x0, x1, wx = _bilinear_axis(w, size[1], x)
+    flat = pred.reshape(-1)
+    base = b * (h * w)
+    top = flat[base + y0 * w + x0] * (1 - wx) + flat[base + y0 * w + x1] * wx
+    bottom = flat[base + y1 * w + x0] * (1 - wx) + flat[base + y1 * w + x1] * wx
+    return top * (1 - wy) + bottom * wy
+
+
+@dataclass(frozen=True)
+class CountedPixels:
+    """The ground-truth pixels a batch counts under one protocol, gathered once (:func:`counted_pixels`).
+
+    A sweep evaluates the same frames under many conditions: their ground truth is gathered (and its logs
+    taken) once per batch and reused for every condition's predictions.
+
+    Attributes:
+        shape: the ground truth's (B, H, W).
+        protocol: ``(min_depth_m, max_depth_m, crop)`` it was counted under.
+        index: (N,) flat indices into the (B, 1, H, W) ground truth, image by image.
+        image, y, x: (N,) their image, row and column.
+        counts: pixels counted per image (B ints); each image's pixels are one contiguous segment.
+        gt: (N,) float64 depth; log_gt: its natural log.
+    """
+
+    shape: tuple[int, int, int]
+    protocol: tuple[float, float, str]
+    index: torch.Tensor
+    image: torch.Tensor
+    y: torch.Tensor
+    x: torch.Tensor
+    counts: list[int]
+    gt: torch.Tensor
+    log_gt: torch.Tensor
+
+
+def counted_pixels(
+    gt: torch.Tensor, valid: torch.Tensor, min_depth_m: float = 1e-3, max_depth_m: float = 80.0, crop: str = "none"
+) -> CountedPixels:
+    """Return the pixels counted in ``gt`` (step 2 of the protocol): valid, ``min < gt < max``, inside the crop.
 
     Raises:
-        ShapeError: on mismatched shapes, a non-bool ``valid``, or non-finite predictions.
+        ShapeError: on mismatched shapes or a non-bool ``valid``.
         ConfigError: on an unknown crop or an empty depth range.
     """
     lo, hi = _check_range(min_depth_m, max_depth_m)
     check_shape(gt, ["B", 1, "H", "W"], "metrics gt")
     check_shape(valid, list(gt.shape), "metrics valid")
-    check_shape(pred, [gt.shape[0], 1, "h", "w"], "metrics pred")
     if valid.dtype != torch.bool:
         raise ShapeError(f"metrics valid: expected a bool mask, got dtype {valid.dtype}")
-    pred = pred.detach().double()
-    gt = gt.detach().double()
-    if pred.shape[-2:] != gt.shape[-2:]:
-        pred = F.interpolate(pred, size=gt.shape[-2:], mode="bilinear", align_corners=False)
+    gt = gt.detach()
+    b, height, width = gt.shape[0], gt.shape[-2], gt.shape[-1]
+    # Gather the measured pixels first (a few percent of a KITTI frame), then test the depth range and the crop
+    # on them alone; nonzero keeps row-major order, so each image's pixels are one contiguous segment.
+    image, y, x = valid[:, 0].nonzero(as_tuple=True)
+    index = (image * height + y) * width + x
+    g = gt.reshape(-1)[index]
+    keep = torch.isfinite(g) & (g > lo) & (g < hi)
+    r0, r1, c0, c1 = crop_box(height, width, crop)
+    if (r0, r1, c0, c1) != (0, height, 0, width):
+        keep &= (y >= r0) & (y < r1) & (x >= c0) & (x < c1)
+    index, image, y, x, g = index[keep], image[keep], y[keep], x[keep], g[keep].double()
+    counts = torch.bincount(image, minlength=b).tolist()
+    return CountedPixels((b, height, width), (lo, hi, str(crop)), index, image, y, x, counts, g, torch.log(g))
+
+
+def error_sums(
+    pred: torch.Tensor,
+    gt: torch.Tensor | None,
+    valid: torch.Tensor | None,
+    min_depth_m: float = 1e-3,
+    max_depth_m: float = 80.0,
+    crop: str = "none",
+    median_scaling: bool = False,
+    counted: CountedPixels | None = None,
+) -> dict[str, torch.Tensor]:
+    """Return per-image float64 sums (keys ``_SUM_KEYS``) and ``scale`` (B,), the median ratio or 1.
+
+    Only the counted pixels are computed: a prediction of another size is interpolated at those pixels alone
+    (the values a full bilinear resize would give there).
+
+    Args:
+        pred: (B, 1, h, w) predicted depth in metres; resized bilinearly to gt's H×W where it differs.
+        gt: (B, 1, H, W) ground-truth depth in metres (may be None when ``counted`` is given).
+        valid: (B, 1, H, W) bool, True where gt is measured (may be None when ``counted`` is given).
+        min_depth_m: gt must exceed this; predictions are clamped up to it.
+        max_depth_m: gt must be below this; predictions are clamped down to it.
+        crop: ``none``, ``garg``, ``eigen`` or ``bottom_half``.
+        median_scaling: scale each image's prediction by median(gt) / median(pred) over counted pixels.
+        counted: the batch's :func:`counted_pixels` under the same protocol, to reuse (sweeps).
+
+    Raises:
+        ShapeError: on mismatched shapes, a non-bool ``valid``, non-finite predictions, or ``counted`` for
+            another batch size or protocol.
+        ConfigError: on an unknown crop or an empty depth range.
+    """
+    lo, hi = _check_range(min_depth_m, max_depth_m)
+    if counted is None:
+        counted = counted_pixels(gt, valid, lo, hi, crop)
+    elif counted.protocol != (lo, hi, str(crop)):
+        raise ShapeError(f"metrics counted: gathered under {counted.protocol}, asked for {(lo, hi, crop)}")
+    b, height, width = counted.shape
+    check_shape(pred, [b, 1, "h", "w"], "metrics pred")
+    pred = pred.detach()
     if not bool(torch.isfinite(pred).all()):
         raise ShapeError("metrics pred: predictions contain NaN or infinity")
-    mask = valid & torch.isfinite(gt) & (gt > lo) & (gt < hi)
-    mask &= crop_mask(gt.shape[-2], gt.shape[-1], crop, gt.device)
-    b = gt.shape[0]
-    sums = {k: torch.zeros(b, dtype=torch.float64, device=gt.device) for k in (*_SUM_KEYS, "scale")}
-    for i in range(b):
-        p, g = pred[i][mask[i]], gt[i][mask[i]]
-        scale = torch.ones((), dtype=torch.float64, device=gt.device)
-        if p.numel() and median_scaling:
-            scale = _median(g) / _median(p)
-            p = p * scale
-        sums["scale"][i] = scale
-        if not p.numel():
+    if pred.shape[-2:] != (height, width):
+        p = sample_bilinear(pred.double(), (height, width), counted.image, counted.y, counted.x)
+    else:
+        p = pred.reshape(-1)[counted.index].double()
+    counts = counted.counts
+    # Image by image: each image's counted pixels are one contiguous segment, small enough to stay in cache.
+    rows, scales = [], []
+    segments = zip(p.split(counts), counted.gt.split(counts), counted.log_gt.split(counts))
+    for p_i, g_i, log_g in segments:
+        scale = _median(g_i) / _median(p_i) if median_scaling and p_i.numel() else counted.gt.new_ones(())
+        scales.append(scale)
+        if not p_i.numel():
+            rows.append(counted.gt.new_zeros(len(_SUM_KEYS) - 1))
             continue
-        p = p.clamp(lo, hi)
-        err = p - g
-        d = torch.log(p) - torch.log(g)
-        ratio = torch.maximum(p / g, g / p)
-        sums["n"][i] = p.numel()
-        sums["abs_rel"][i] = (err.abs() / g).sum()
-        sums["sq_rel"][i] = (err * err / g).sum()
-        sums["sq_err"][i] = (err * err).sum()
-        sums["sq_log"][i] = (d * d).sum()
-        sums["abs_log10"][i] = (torch.log10(p) - torch.log10(g)).abs().sum()
-        sums["log_diff"][i] = d.sum()
-        for k in (1, 2, 3):
-            sums[f"delta{k}"][i] = (ratio < 1.25**k).sum()
-    return sums
+        p_i = (p_i * scale if median_scaling else p_i).clamp(lo, hi)
+        err = p_i - g_i
+        sq = err * err
+        d = torch.log(p_i) - log_g
+        abs_d = d.abs()
+        ratio = torch.maximum(p_i / g_i, g_i / p_i)
+        rows.append(torch.stack([
+            (err.abs() / g_i).sum(),
+            (sq / g_i).sum(),
+            sq.sum(),
+            (d * d).sum(),
+            # log10 p - log10 g = d / ln 10 (equal to float rounding, one log fewer per pixel)
+            abs_d.sum() / math.log(10.0),
+            d.sum(),
+            (ratio < 1.25).sum(),
+            (ratio < 1.25**2).sum(),
+            (ratio < 1.25**3).sum(),
+        ]))
+    totals = torch.stack(rows)
+    n = torch.tensor(counts, dtype=torch.float64, device=p.device)
+    return {"n": n, **{k: totals[:, j] for j, k in enumerate(_SUM_KEYS[1:])}, "scale": torch.stack(scales)}
 
 
 def metrics_from_sums(sums: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -269,12 +381,20 @@ class DepthEvaluator:
         self.records: list[dict[str, Any]] = []
         self._sums: list[dict[str, torch.Tensor]] = []
 
+    def count(self, gt: torch.Tensor, valid: torch.Tensor) -> CountedPixels:
+        """Return the batch's counted ground-truth pixels under this evaluator's protocol (for :meth:`update`).
+
+        Evaluators with the same depth range and crop can share one (a sweep gathers each batch once).
+        """
+        return counted_pixels(gt, valid, self.min_depth_m, self.max_depth_m, self.crop)
+
     def update(
         self,
         pred: torch.Tensor,
         gt: torch.Tensor,
         valid: torch.Tensor,
         names: Sequence[str] | None = None,
+        counted: CountedPixels | None = None,
     ) -> list[dict[str, Any]]:
         """Add a batch; return its per-image records (also appended to ``records``).
 
@@ -283,9 +403,11 @@ class DepthEvaluator:
             gt: (B, 1, H, W) ground-truth depth in metres.
             valid: (B, 1, H, W) bool.
             names: one frame name per image; ``None`` numbers them in arrival order.
+            counted: ``count(gt, valid)`` of this batch, when several predictions of it are evaluated.
 
         Raises:
-            ShapeError: on mismatched shapes, a names list of another length, or non-finite predictions.
+            ShapeError: on mismatched shapes, a names list of another length, non-finite predictions, or a
+                ``counted`` of another batch size or protocol.
         """
         b = gt.shape[0] if isinstance(gt, torch.Tensor) and gt.dim() else 0
         if names is None:
@@ -293,14 +415,20 @@ class DepthEvaluator:
         names = list(names)
         if len(names) != b:
             raise ShapeError(f"metrics names: expected {b} names for the batch, got {len(names)}")
-        sums = error_sums(pred, gt, valid, self.min_depth_m, self.max_depth_m, self.crop, self.median_scaling)
-        per_image = metrics_from_sums(sums)
+        if counted is not None and counted.shape != (b, *gt.shape[-2:]):
+            raise ShapeError(f"metrics counted: gathered for a batch of shape {counted.shape}, got gt "
+                             f"{tuple(gt.shape)}")
+        sums = error_sums(pred, gt, valid, self.min_depth_m, self.max_depth_m, self.crop, self.median_scaling,
+                          counted=counted)
+        per_image = {k: v.tolist() for k, v in metrics_from_sums(sums).items()}
+        counts, scales = sums["n"].tolist(), sums["scale"].tolist()
+        kept = torch.stack([sums[k] for k in _SUM_KEYS], 1).cpu()
         new = []
         for i, name in enumerate(names):
-            rec: dict[str, Any] = {"name": str(name), "n_pixels": int(sums["n"][i]), "scale": float(sums["scale"][i])}
+            rec: dict[str, Any] = {"name": str(name), "n_pixels": int(counts[i]), "scale": float(scales[i])}
             rec.update({k: float(per_image[k][i]) for k in METRIC_NAMES})
             new.append(rec)
-            self._sums.append({k: sums[k][i].cpu() for k in _SUM_KEYS})
+            self._sums.append({k: kept[i, j] for j, k in enumerate(_SUM_KEYS)})
         self.records.extend(new)
         return new
 

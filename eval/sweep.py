@@ -249,6 +249,14 @@ def _repeat_batch(batch: Mapping[str, Any], times: int) -> Mapping[str, Any]:
     return {k: batch[k].repeat(times, *([1] * (batch[k].dim() - 1))) for k in PREDICTION_KEYS if k in batch}
 
 
+def _counted(evaluator: Any, batch: Mapping[str, Any], gathered: dict[tuple[Any, ...], Any]) -> Any:
+    """Return the batch's counted ground-truth pixels for ``evaluator``'s protocol, gathering them once."""
+    key = (evaluator.min_depth_m, evaluator.max_depth_m, evaluator.crop)
+    if key not in gathered:
+        gathered[key] = evaluator.count(batch["depth"], batch["valid"])
+    return gathered[key]
+
+
 def run_sweep(
     models: Sequence[SweptModel],
     conditions: Sequence[Condition],
@@ -304,6 +312,9 @@ def run_sweep(
         # The clean frames go through alone, exactly as the evaluation loop sends them (the clean row equals
         # task=evaluate); the corrupted conditions are stacked into few large forward passes.
         per_pass = max(1, int(max_images_per_pass) // n)
+        # The batch's ground truth is gathered once per protocol and shared by every condition's evaluator.
+        gathered: dict[tuple[Any, ...], Any] = {}
+
         corrupted = [c for c in conditions if c.corruption is not None]
         groups = [[c for c in conditions if c.corruption is None]]
         groups += [corrupted[i:i + per_pass] for i in range(0, len(corrupted), per_pass)]
@@ -328,8 +339,9 @@ def run_sweep(
                 pred = predict_depth(m.model, image_t, image_prev, flow, m.flow_norm, batch=stacked,
                                      precision=m.precision or precision)
                 for i, cond in todo:
-                    outcome.evaluators[(m.name, cond.label)].update(pred[i * n:(i + 1) * n], batch["depth"],
-                                                                    batch["valid"], frames)
+                    evaluator = outcome.evaluators[(m.name, cond.label)]
+                    extra = {"counted": _counted(evaluator, batch, gathered)} if hasattr(evaluator, "count") else {}
+                    evaluator.update(pred[i * n:(i + 1) * n], batch["depth"], batch["valid"], frames, **extra)
             outcome.evaluations += n * len(group)
         outcome.n_frames += n
     if outcome.n_frames == 0:

@@ -76,3 +76,39 @@ def torch_threads(n: int | None) -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(before)
+
+
+# glibc's mallopt parameters (malloc.h).
+_M_TRIM_THRESHOLD = -1
+_M_MMAP_MAX = -4
+_HEAP_TRIM_BYTES = 1 << 30
+_malloc_tuned = False
+
+
+def keep_freed_memory() -> bool:
+    """Make glibc's malloc serve large CPU tensors from its heap and keep freed pages for reuse; return success.
+
+    By default glibc gives every allocation above its mmap threshold (at most 32 MiB) fresh pages from the
+    kernel and returns them on free, so each large temporary tensor pays a page fault per 4 KiB on first
+    touch: on the 2-core reference machine a fresh 45 MB tensor (8 frames at 375×1242) costs 32 ms of CPU
+    time to clone against 7 ms once its pages are reused. This sets ``M_MMAP_MAX = 0`` (no mmap chunks) and
+    ``M_TRIM_THRESHOLD = 1 GiB`` (freed memory stays in the process), the tuning PyTorch's CPU performance
+    guides reach with jemalloc or tcmalloc. The process keeps its peak memory until it exits. Returns False
+    (and changes nothing) where the C library is not glibc. Idempotent.
+    """
+    global _malloc_tuned
+    if _malloc_tuned:
+        return True
+    import ctypes
+    import ctypes.util
+    import platform
+
+    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        ok = bool(libc.mallopt(_M_MMAP_MAX, 0)) and bool(libc.mallopt(_M_TRIM_THRESHOLD, _HEAP_TRIM_BYTES))
+    except (OSError, AttributeError):
+        return False
+    _malloc_tuned = ok
+    return ok

@@ -111,15 +111,18 @@ def test_ctrl_c_saves_and_resume_auto_finishes_the_run(tmp_path, tiny_data_dir):
     run = tmp_path / "run"
     args = ["task=train", "data=virtual_city_tiny", "model=fcn_flow_small", "trainer=tiny", "trainer.epochs=200",
             "trainer.progress=false", "device=cpu", f"hydra.run.dir={run}"]
+    # A shell starts background jobs with SIGINT ignored, and a child inherits that (Python then installs no
+    # KeyboardInterrupt handler): restore the default so the test also runs under `cmd &` or nohup.
     proc = subprocess.Popen([sys.executable, "-m", "fcndepth", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, env=cli_env(tmp_path, tiny_data_dir), cwd=tmp_path)
+                            stderr=subprocess.STDOUT, text=True, env=cli_env(tmp_path, tiny_data_dir), cwd=tmp_path,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 180
     while not (run / "history.json").is_file():  # the first epoch is done
         assert proc.poll() is None and time.monotonic() < deadline, "training did not start"
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
-    assert proc.returncode != 0
+    assert proc.returncode != 0, out[-3000:]
     assert "interrupted: saved" in out and "trainer.resume=" in out, out[-2000:]
     saved = load_checkpoint_meta(run / "checkpoints" / "last.pt")
     assert 1 <= saved["epoch"] < 200

@@ -5,3 +5,5 @@ _target_: fcndepth.flow.dis.DISFlow
 preset: ultrafast
 # OpenCV threads (cv2.setNumThreads, process-wide); 1 avoids competing with PyTorch threads; null = leave as is.
 num_threads: 1
+# Frame pairs of a batch computed concurrently (Python threads, one DIS each; same flow); null = PyTorch's threads.
+pair_workers: null

@@ -56,9 +56,18 @@ def to_gray(images: torch.Tensor) -> torch.Tensor:
 
 
 def to_gray_uint8(images: torch.Tensor) -> np.ndarray:
-    """Return (B, H, W) uint8 grayscale (rounded) of a (B, 1|3, H, W) float batch in [0, 1], on the CPU."""
-    gray = (to_gray(images.detach().float()) * 255.0).round_().clamp_(0, 255)
-    return gray.to(torch.uint8).cpu().numpy()
+    """Return (B, H, W) uint8 grayscale (rounded) of a (B, 1|3, H, W) float batch in [0, 1], on the CPU.
+
+    The luma sum runs as three in-place passes with the weights scaled to 0-255 (several times faster than a
+    channel contraction on CPU).
+    """
+    x = images.detach().float()
+    if x.shape[1] == 1:
+        gray = x[:, 0] * 255.0
+    else:
+        gray = x[:, 0] * (LUMA_WEIGHTS[0] * 255.0)
+        gray.add_(x[:, 1], alpha=LUMA_WEIGHTS[1] * 255.0).add_(x[:, 2], alpha=LUMA_WEIGHTS[2] * 255.0)
+    return gray.round_().clamp_(0, 255).to(torch.uint8).cpu().numpy()
 
 
 def settings_key(name: str, settings: Mapping[str, Any]) -> str:

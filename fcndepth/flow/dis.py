@@ -8,11 +8,16 @@ Threads: OpenCV parallelises DIS over its own thread pool, which is a process-wi
 (``cv2.setNumThreads``). ``num_threads`` sets it before each call (null leaves OpenCV's choice alone).
 The default 1 keeps OpenCV's pool from competing with PyTorch's intra-op threads and with data-loader
 workers on small CPUs; at 128×416 the ultrafast preset takes about a millisecond on one core, so more
-threads buy little there. Raise it for large frames on an otherwise idle machine.
+threads buy little within one pair. The pairs of a batch are instead spread over ``pair_workers`` Python
+threads, each with its own DIS instance (OpenCV releases the GIL while it computes, and PyTorch is idle
+meanwhile); the default (null) uses as many as PyTorch has intra-op threads. Each pair's flow is the same
+whatever the number of workers.
 """
 
 from __future__ import annotations
 
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import cv2
@@ -47,14 +52,20 @@ class DISFlow(FlowBackend):
 
     name = "dis"
 
-    def __init__(self, preset: str = "ultrafast", num_threads: int | None = 1) -> None:
+    def __init__(self, preset: str = "ultrafast", num_threads: int | None = 1, pair_workers: int | None = None
+                 ) -> None:
         if preset not in PRESETS:
             raise ConfigError(f"flow.preset: expected one of {sorted(PRESETS)}, got {preset!r}")
         if num_threads is not None and int(num_threads) < 0:
             raise ConfigError(f"flow.num_threads: expected >= 0 or null, got {num_threads}")
+        if pair_workers is not None and int(pair_workers) < 1:
+            raise ConfigError(f"flow.pair_workers: expected >= 1 or null, got {pair_workers}")
         self.preset = preset
         self.num_threads = None if num_threads is None else int(num_threads)
-        self._dis: Any = None
+        self.pair_workers = None if pair_workers is None else int(pair_workers)
+        self._local = threading.local()
+        self._pool: ThreadPoolExecutor | None = None
+        self._pool_size = 0
 
     def settings(self) -> dict[str, Any]:
         """Return the preset and OpenCV's version (threads do not change the result)."""
@@ -63,14 +74,42 @@ class DISFlow(FlowBackend):
     def __getstate__(self) -> dict[str, Any]:
         # OpenCV objects do not pickle (data-loader workers, checkpoints); rebuild lazily instead.
         state = dict(self.__dict__)
-        state["_dis"] = None
+        state.update(_local=None, _pool=None, _pool_size=0)
         return state
 
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._local = threading.local()
+
+    def _instance(self) -> Any:
+        # One DIS object per thread: an OpenCV algorithm object must not be shared by concurrent calls.
+        dis = getattr(self._local, "dis", None)
+        if dis is None:
+            dis = self._local.dis = cv2.DISOpticalFlow_create(PRESETS[self.preset])
+        return dis
+
+    def _workers(self, pairs: int) -> int:
+        wanted = self.pair_workers if self.pair_workers is not None else torch.get_num_threads()
+        return max(1, min(int(wanted), pairs))
+
     def _compute(self, image_t: torch.Tensor, image_prev: torch.Tensor, batch: Any) -> torch.Tensor:
-        if self._dis is None:
-            self._dis = cv2.DISOpticalFlow_create(PRESETS[self.preset])
         if self.num_threads is not None and cv2.getNumThreads() != self.num_threads:
             cv2.setNumThreads(self.num_threads)
         gray_t, gray_prev = to_gray_uint8(image_t), to_gray_uint8(image_prev)
-        flows = [self._dis.calc(gray_t[i], gray_prev[i], None) for i in range(gray_t.shape[0])]
-        return torch.from_numpy(np.stack(flows)).permute(0, 3, 1, 2)
+        b, h, w = gray_t.shape
+        out = np.empty((b, h, w, 2), dtype=np.float32)
+
+        def pair(i: int) -> None:
+            out[i] = self._instance().calc(gray_t[i], gray_prev[i], None)
+
+        workers = self._workers(b)
+        if workers == 1:
+            for i in range(b):
+                pair(i)
+        else:
+            if self._pool is None or self._pool_size != workers:
+                if self._pool is not None:
+                    self._pool.shutdown()
+                self._pool, self._pool_size = ThreadPoolExecutor(workers, thread_name_prefix="dis"), workers
+            list(self._pool.map(pair, range(b)))
+        return torch.from_numpy(out).permute(0, 3, 1, 2)

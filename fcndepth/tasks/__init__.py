@@ -42,5 +42,10 @@ def run_task(cfg: DictConfig) -> dict[str, Any]:
     name = cfg.task.name
     if name not in known_tasks():
         raise ConfigError(f"task: unknown task {name!r}; known tasks: {', '.join(known_tasks())}")
+    if cfg.get("malloc_keep_freed", False):
+        from fcndepth.device import keep_freed_memory
+
+        if not keep_freed_memory():
+            log.info("malloc_keep_freed: not glibc; the C library's allocator settings are left as they are")
     module = importlib.import_module(f"fcndepth.tasks.{name}")
     return module.run(cfg)

@@ -155,6 +155,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
           f"{precision} on {device}, {torch.get_num_threads()} torch threads")
 
     loader = make_loader(dataset, int(t.batch_size), 0)
+    if t.get("warmup", True):
+        # One untimed batch through every condition: first calls (oneDNN kernels, cached filter matrices,
+        # allocator pools) then cost neither workflow, which share the model, flow backend and corruptions.
+        first = make_loader(Subset(dataset, range(min(int(t.batch_size), n))), int(t.batch_size), 0)
+        run_sweep([swept], conditions, first, lambda: instantiate(cfg.metrics), flow_backend, device, int(cfg.seed),
+                  precision, progress=False)
     outcome = run_sweep([swept], conditions, loader, lambda: instantiate(cfg.metrics), flow_backend, device,
                         int(cfg.seed), precision, progress=False)
     sweep_s = outcome.seconds

@@ -106,7 +106,7 @@ class TestGaussianBlur:
 
 
 class TestMotionBlur:
-    @pytest.mark.parametrize(("length", "angle"), [(5, 0.0), (9, 30.0), (15, -45.0)])
+    @pytest.mark.parametrize(("length", "angle"), [(5, 0.0), (9, 30.0), (15, -45.0), (31, 12.0), (21, 90.0)])
     def test_matches_scipy_correlate(self, images, length, angle):
         kernel = motion_kernel(length, angle, torch.float64, torch.device("cpu")).numpy()
         out = to_numpy(motion_blur(images, length, angle))
@@ -136,7 +136,7 @@ class TestDefocusBlur:
         disk = (xx**2 + yy**2 <= 16).astype(float)
         assert np.allclose(k, disk / disk.sum())
 
-    @pytest.mark.parametrize(("radius", "alias"), [(3.0, 0.1), (6.0, 0.5)])
+    @pytest.mark.parametrize(("radius", "alias"), [(3.0, 0.1), (6.0, 0.5), (10.0, 0.5), (2.5, 1.0), (4.0, 0.0)])
     def test_matches_scipy_correlate(self, images, radius, alias):
         kernel = disk_kernel(radius, alias, torch.float64, torch.device("cpu")).numpy()
         out = to_numpy(defocus_blur(images, radius, alias))
@@ -150,3 +150,54 @@ class TestDefocusBlur:
         x = torch.rand(1, 3, 10, 12, dtype=torch.float64) * 0.5 + 0.25
         x.requires_grad_(True)
         assert torch.autograd.gradcheck(lambda t: defocus_blur(t, 2.0, 0.5), (x,), fast_mode=True)
+
+
+class TestOpenCVPlanes:
+    """The CPU no-gradient engine (OpenCV per plane, tiled kernels, disk by running sums) against scipy in float64
+    with both border rules, and against the differentiable torch path."""
+
+    @pytest.mark.parametrize("border", ["replicate", "reflect"])
+    @pytest.mark.parametrize(("op", "args"), [(motion_blur, (7, 20.0)), (motion_blur, (25, -33.0)),
+                                              (defocus_blur, (3.0, 0.1)), (defocus_blur, (7.5, 0.5))])
+    def test_float64_equals_scipy(self, images, border, op, args):
+        x = images.double()
+        kernel = (motion_kernel(*args, torch.float64, torch.device("cpu")) if op is motion_blur
+                  else disk_kernel(*args, torch.float64, torch.device("cpu"))).numpy()
+        out = to_numpy(op(x, *args, border_type=border))
+        mode = "nearest" if border == "replicate" else "mirror"
+        ref = np.clip(ndi.correlate(to_numpy(x), kernel[None, :, :, None], mode=mode), 0, 1)
+        assert np.abs(out - ref).max() < 1e-12
+
+    @pytest.mark.parametrize(("op", "args"), [(motion_blur, (15, 40.0)), (defocus_blur, (6.0, 0.5))])
+    def test_equals_the_differentiable_path(self, images, op, args):
+        fast = op(images, *args)
+        slow = op(images.clone().requires_grad_(True), *args)
+        assert slow.requires_grad
+        assert torch.allclose(fast, slow.detach(), atol=2e-6)
+
+    def test_tiles_cover_every_tap(self):
+        from fcndepth.augment.planes import TILE, kernel_tiles
+
+        k = motion_kernel(31, 12.0, torch.float64, torch.device("cpu")).numpy()
+        rebuilt = np.zeros_like(k)
+        for r, c, tile in kernel_tiles(k):
+            assert tile.shape[0] <= TILE and tile.shape[1] <= TILE
+            rebuilt[r:r + tile.shape[0], c:c + tile.shape[1]] += tile
+        assert np.array_equal(rebuilt, k)
+
+    @pytest.mark.parametrize(("op", "args"), [(motion_blur, (9, 30.0)), (motion_blur, (21, 10.0)),
+                                              (defocus_blur, (3.0, 0.1)), (defocus_blur, (8.0, 0.5)),
+                                              (motion_blur, (1,)), (defocus_blur, (0.0, 0.0))])
+    def test_bad_input_is_named(self, images, op, args):
+        low = images.clone()
+        low[1, 0, 5, 7], low[0, 2, 0, 0] = -0.5, 1.0
+        with pytest.raises(ShapeError, match=r"image: expected values in \[0, 1\], got range \[-0\.5, 1\]"):
+            op(low, *args)
+        bad = images.clone()
+        bad[1, 2, 3, 4] = float("nan")
+        with pytest.raises(ShapeError, match=r"image: expected values in \[0, 1\], got range \[nan, nan\]"):
+            op(bad, *args)
+        with pytest.raises(ShapeError, match=r"got dtype torch.uint8"):
+            op((images * 255).to(torch.uint8), *args)
+        with pytest.raises(ShapeError, match=r"expected shape \(B, 3, H, W\)"):
+            op(images[:, :2], *args)

@@ -287,3 +287,35 @@ def test_presets() -> None:
 def test_composes_in_the_real_config(name: str, compose_cfg) -> None:
     ev = instantiate(compose_cfg([f"metrics={name}"]).metrics)
     assert ev.protocol() == instantiate(OmegaConf.load(str(METRICS_DIR / f"{name}.yaml"))).protocol()
+
+
+@pytest.mark.parametrize(("src", "dst"), [((12, 20), (24, 40)), ((192, 640), (375, 1242)), ((30, 50), (17, 23)),
+                                          ((1, 7), (3, 5))])
+def test_sample_bilinear_equals_a_full_resize(src, dst) -> None:
+    from fcndepth.eval.metrics import sample_bilinear
+
+    g = torch.Generator().manual_seed(3)
+    pred = torch.rand(2, 1, *src, generator=g, dtype=torch.float64) * 50
+    full = torch.nn.functional.interpolate(pred, size=dst, mode="bilinear", align_corners=False)
+    b, _, y, x = torch.meshgrid(*(torch.arange(n) for n in full.shape), indexing="ij")
+    got = sample_bilinear(pred, dst, b.reshape(-1), y.reshape(-1), x.reshape(-1))
+    assert torch.allclose(got, full.reshape(-1), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize(("crop", "median_scaling", "pred_hw"), [("none", False, None), ("garg", True, (12, 20)),
+                                                                 ("bottom_half", False, (12, 20))])
+def test_shared_counted_pixels_equal_a_plain_update(crop, median_scaling, pred_hw) -> None:
+    pred, gt, valid = random_case(11, pred_hw=pred_hw)
+    tp, tg, tv = as_torch(pred, gt, valid)
+    plain = DepthEvaluator(1e-3, 80.0, crop, median_scaling)
+    shared = DepthEvaluator(1e-3, 80.0, crop, median_scaling)
+    counted = shared.count(tg, tv)
+    for scale in (1.0, 1.3):  # two "conditions" of one batch
+        plain.update(tp * scale, tg, tv)
+        shared.update(tp * scale, tg, tv, counted=counted)
+    assert shared.records == plain.records
+    other = DepthEvaluator(1e-3, 40.0, crop, median_scaling)
+    with pytest.raises(ShapeError, match="metrics counted"):
+        other.update(tp, tg, tv, counted=counted)
+    with pytest.raises(ShapeError, match="metrics counted"):
+        shared.update(tp[:2], tg[:2], tv[:2], counted=counted)

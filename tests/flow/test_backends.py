@@ -229,3 +229,22 @@ class TestConventionOnRubberWhale:
         assert err_flow < 0.5 * err_zero, f"{name}: photometric error {err_flow:.4f} vs zero flow {err_zero:.4f}"
         epe = float((flow - gt).norm(dim=1, keepdim=True)[valid].mean())
         assert epe < 0.6 * float(gt.norm(dim=1, keepdim=True)[valid].mean()), f"{name}: EPE {epe:.3f}"
+
+
+def test_dis_pair_workers_give_the_same_flow_as_one_pass():
+    import pickle
+
+    from fcndepth.flow.dis import DISFlow
+
+    g = torch.Generator().manual_seed(0)
+    prev = torch.nn.functional.avg_pool2d(torch.rand(5, 3, 64, 96, generator=g), 5, 1, 2)
+    cur = torch.roll(prev, shifts=(1, 3), dims=(2, 3))
+    one = DISFlow(pair_workers=1)(cur, prev)
+    three = DISFlow(pair_workers=3)
+    assert torch.equal(three(cur, prev), one)
+    # A pickled backend (data-loader workers) rebuilds its threads and DIS objects.
+    again = pickle.loads(pickle.dumps(three))
+    assert torch.equal(again(cur, prev), one)
+    assert torch.equal(DISFlow(pair_workers=1)(cur[:1], prev[:1]), one[:1])
+    with pytest.raises(ConfigError, match="flow.pair_workers"):
+        DISFlow(pair_workers=0)

@@ -1,0 +1,230 @@
+"""CPU engine for 2-D kernels: OpenCV's direct ``filter2D`` on each image plane, in threads.
+
+On a CPU batch that needs no gradient, motion and defocus blur go through OpenCV instead of a depthwise
+convolution or the FFT. OpenCV's direct filter visits only a kernel's non-zero taps, so a motion-blur line of
+``L`` pixels costs about ``2 L`` taps per pixel, not ``L^2``; but from a kernel area of 130 it switches to its
+DFT (several times slower for sparse kernels). Larger kernels are therefore cut into tiles of at most
+:data:`TILE` x :data:`TILE` taps: the plane is padded once by the kernel's radius, each tile with non-zero taps
+is one direct ``filter2D`` on the shifted window of the padded plane that it reads, and the tiles' results are
+summed. This is the exact correlation (each output is the same sum of products, in another order).
+
+The defocus disk has hundreds of non-zero taps, but each of its rows is a run of ones: on running sums along
+each row (:func:`disk_blur_planes`) a row costs two taps, so a radius-10 disk costs 42 taps plus the small
+separable Gaussian that smooths its edge.
+
+Planes are independent, so they are spread over as many Python threads as PyTorch has intra-op threads
+(OpenCV releases the GIL while it filters); OpenCV's own thread pool is set to one thread meanwhile.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+
+import cv2
+import numpy as np
+import torch
+
+from fcndepth.checks import check_shape
+from fcndepth.errors import ShapeError
+
+#: Largest tile side: an 11 x 11 tile (121 taps) stays below OpenCV's DFT switch at an area of 130.
+TILE = 11
+BORDERS = {"replicate": cv2.BORDER_REPLICATE, "reflect": cv2.BORDER_REFLECT_101}
+
+_pool: ThreadPoolExecutor | None = None
+_pool_size = 0
+
+
+def check_layout(x: torch.Tensor, name: str = "image") -> None:
+    """Raise ``check_image``'s errors for the shape and dtype of ``x`` only (the engine checks the range itself)."""
+    check_shape(x, ["B", 3, "H", "W"], name)
+    if not x.is_floating_point():
+        raise ShapeError(f"{name}: expected a float image in [0, 1], got dtype {x.dtype}")
+
+
+def use_planes(x: torch.Tensor) -> bool:
+    """Return True where the OpenCV engine applies: a float32/float64 CPU batch that needs no gradient."""
+    return (x.device.type == "cpu" and x.dtype in (torch.float32, torch.float64)
+            and not (torch.is_grad_enabled() and x.requires_grad))
+
+
+@contextlib.contextmanager
+def _opencv_single_thread() -> Iterator[None]:
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
+
+
+def map_planes(fn: Callable[[np.ndarray, np.ndarray], None], x: torch.Tensor, clamp_unit: bool = False,
+               check_name: str | None = None) -> torch.Tensor:
+    """Return a new (B, C, H, W) tensor whose planes are ``fn(src_plane, dst_plane)`` of ``x``'s, in threads.
+
+    ``clamp_unit`` clips each finished plane to [0, 1] in the same thread, while it is still in cache.
+    ``check_name`` checks, plane by plane in the same threads, that ``x`` lies in [0, 1] (NaN fails), and
+    raises ``check_image``'s error for ``check_name`` after the pass (the result is then discarded).
+
+    Raises:
+        ShapeError: with ``check_name``, for values outside [0, 1].
+    """
+    global _pool, _pool_size
+    src = x.detach().contiguous()
+    out = torch.empty_like(src)
+    b, c, h, w = src.shape
+    n = b * c
+    src_planes, dst_planes = src.view(n, h, w).numpy(), out.view(n, h, w).numpy()
+    extrema = np.zeros((n, 2), dtype=np.float64)
+
+    def plane(i: int) -> None:
+        if check_name is not None and src_planes[i].size:
+            extrema[i] = src_planes[i].min(), src_planes[i].max()
+        fn(src_planes[i], dst_planes[i])
+        if clamp_unit:
+            np.clip(dst_planes[i], 0.0, 1.0, out=dst_planes[i])
+
+    workers = max(1, min(torch.get_num_threads(), n))
+    with _opencv_single_thread():
+        if workers == 1:
+            for i in range(n):
+                plane(i)
+        else:
+            if _pool is None or _pool_size != workers:
+                _pool, _pool_size = ThreadPoolExecutor(workers, thread_name_prefix="planes"), workers
+            list(_pool.map(plane, range(n)))
+    if check_name is not None and n:
+        lo, hi = float(extrema[:, 0].min()), float(extrema[:, 1].max())
+        if not (lo >= 0.0 and hi <= 1.0) or np.isnan(extrema).any():
+            if np.isnan(extrema).any():
+                lo = hi = float("nan")
+            raise ShapeError(f"{check_name}: expected values in [0, 1], got range [{lo:.4g}, {hi:.4g}]")
+    return out
+
+
+def kernel_tiles(kernel: np.ndarray) -> list[tuple[int, int, np.ndarray]]:
+    """Return ``(row offset, column offset, tile)`` for each :data:`TILE`-sized tile of ``kernel`` with non-zeros."""
+    tiles = []
+    kh, kw = kernel.shape
+    for r in range(0, kh, TILE):
+        for c in range(0, kw, TILE):
+            tile = kernel[r:r + TILE, c:c + TILE]
+            if np.any(tile != 0):
+                tiles.append((r, c, np.ascontiguousarray(tile)))
+    return tiles
+
+
+def _correlate_valid(padded: np.ndarray, tiles: list[tuple[int, int, np.ndarray]], h: int, w: int,
+                     dst: np.ndarray) -> None:
+    """Write into ``dst`` (h, w) the valid correlation of ``padded`` with the tiled kernel (``dst`` may alias)."""
+    first = True
+    for r, c, tile in tiles:
+        th, tw = tile.shape
+        # With the anchor at the tile's corner, output (y, x) reads window rows y..y+th-1, columns x..x+tw-1:
+        # every read the h x w outputs make lies inside the window, so OpenCV's border rule is never used.
+        window = padded[r:r + h + th - 1, c:c + w + tw - 1]
+        part = cv2.filter2D(window, -1, tile, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT)[:h, :w]
+        if first:
+            dst[...] = part
+            first = False
+        else:
+            dst += part
+    if first:
+        dst[...] = 0
+
+
+def correlate_planes(x: torch.Tensor, kernel: torch.Tensor, border_type: str = "replicate",
+                     clamp_unit: bool = False, check_name: str | None = None) -> torch.Tensor:
+    """Return the (B, C, H, W) batch ``x`` correlated with the odd-sized 2-D ``kernel`` (OpenCV, on the CPU).
+
+    The result is the correlation under the border rule (``replicate`` or ``reflect``, mirror without repeating
+    the edge), equal to kornia's ``filter2d`` up to float rounding; see the module docstring for the tiling.
+    ``clamp_unit`` clips the result to [0, 1]; ``check_name`` checks the input range (:func:`map_planes`).
+    """
+    k = kernel.detach().to(device="cpu", dtype=x.dtype).numpy()
+    kh, kw = k.shape
+    ry, rx = (kh - 1) // 2, (kw - 1) // 2
+    border = BORDERS[border_type]
+    h, w = x.shape[-2:]
+    if kh <= TILE and kw <= TILE:
+        return map_planes(lambda s, d: cv2.filter2D(s, -1, k, dst=d, borderType=border), x, clamp_unit,
+                          check_name)
+    tiles = kernel_tiles(k)
+
+    def run(src: np.ndarray, dst: np.ndarray) -> None:
+        padded = cv2.copyMakeBorder(src, ry, ry, rx, rx, border)
+        _correlate_valid(padded, tiles, h, w, dst)
+
+    return map_planes(run, x, clamp_unit, check_name)
+
+
+def disk_offsets(radius: float) -> list[tuple[int, int]]:
+    """Return ``(dy, a)`` for each row of the binary disk ``dx^2 + dy^2 <= radius^2``: it spans ``|dx| <= a``."""
+    reach = math.ceil(radius)
+    rows = []
+    for dy in range(-reach, reach + 1):
+        left = radius * radius - dy * dy
+        if left < 0:
+            continue
+        a = math.isqrt(int(left))
+        while (a + 1) ** 2 <= left:
+            a += 1
+        while a * a > left:
+            a -= 1
+        rows.append((dy, a))
+    return rows
+
+
+def disk_blur_planes(x: torch.Tensor, radius: float, smooth: torch.Tensor, border_type: str,
+                     check_name: str | None = None) -> torch.Tensor:
+    """Return ``x`` correlated with the normalised ``disk ⊛ (smooth ⊗ smooth)`` (``disk_kernel``), in [0, 1].
+
+    Args:
+        x: (B, C, H, W) CPU batch in [0, 1].
+        radius: disk radius in pixels (the binary disk ``dx^2 + dy^2 <= r^2``).
+        smooth: the odd 1-D normalised Gaussian that smooths the disk's edge (``[1]`` for none).
+        border_type: ``replicate`` or ``reflect``.
+        check_name: check the input range as :func:`map_planes` does.
+
+    Each disk row is two taps on running sums along the rows, then the separable smoothing follows; the
+    composition is the smoothed-disk kernel because ``disk_kernel``'s array holds the full support of
+    ``disk ⊛ smooth``. The running sums are taken in float64 of the plane less 0.5 (small magnitudes); for a
+    float32 batch they are then rounded to float32 for OpenCV's vectorised filter (float64 filtering is
+    about 15 times slower), which keeps the result within 1e-5 of the exact blur (tests/augment/test_blur.py).
+    """
+    border = BORDERS[border_type]
+    h, w = x.shape[-2:]
+    dtype = np.float32 if x.dtype == torch.float32 else np.float64
+    g = smooth.detach().to(device="cpu", dtype=torch.float64).numpy().astype(dtype)
+    gr = (g.size - 1) // 2
+    rows = disk_offsets(radius)
+    count = float(sum(2 * a + 1 for _, a in rows))
+    reach = max(abs(dy) for dy, _ in rows)
+    width = max(a for _, a in rows)
+    # Running sums S[:, j] = sum of p[:, :j] on the plane padded by (reach + gr, width + gr): the disk row
+    # (dy, a) centred at column x sums S[y + dy, x + a + 1] - S[y + dy, x - a] (padded coordinates).
+    sparse = np.zeros((2 * reach + 1, 2 * width + 2), dtype=np.float64)
+    for dy, a in rows:
+        sparse[dy + reach, width + a + 1] += 1.0 / count
+        sparse[dy + reach, width - a] -= 1.0 / count
+    tiles = [(r, c, t.astype(dtype)) for r, c, t in kernel_tiles(sparse)]
+    pad_y, pad_x = reach + gr, width + gr
+
+    def run(src: np.ndarray, dst: np.ndarray) -> None:
+        padded = cv2.copyMakeBorder(src, pad_y, pad_y, pad_x, pad_x, border)
+        sums = np.zeros((padded.shape[0], padded.shape[1] + 1), dtype=np.float64)
+        np.cumsum(padded.astype(np.float64) - 0.5, axis=1, out=sums[:, 1:])
+        # the disk means (less 0.5) on the (h + 2 gr, w + 2 gr) region that the smoothing reads
+        disk = np.empty((h + 2 * gr, w + 2 * gr), dtype=dtype)
+        _correlate_valid(sums.astype(dtype, copy=False), tiles, h + 2 * gr, w + 2 * gr, disk)
+        disk += 0.5
+        if gr:
+            depth = cv2.CV_32F if dtype == np.float32 else cv2.CV_64F
+            dst[...] = cv2.sepFilter2D(disk, depth, g, g, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT)[:h, :w]
+        else:
+            dst[...] = disk
+
+    return map_planes(run, x, clamp_unit=True, check_name=check_name)

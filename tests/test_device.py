@@ -1,0 +1,63 @@
+"""fcndepth.device.keep_freed_memory: large tensors come from glibc's heap, not fresh mmap regions."""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import platform
+import subprocess
+import sys
+
+import pytest
+
+GLIBC = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
+
+# Run in a fresh interpreter: the setting is process-wide and must not leak into the rest of the suite's
+# measurements of the default allocator.
+PROBE = """
+import ctypes, ctypes.util, sys
+import torch
+
+class MallInfo2(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks",
+                                               "fsmblks", "uordblks", "fordblks", "keepcost")]
+
+libc = ctypes.CDLL(ctypes.util.find_library("c"))
+libc.mallinfo2.restype = MallInfo2
+tune = sys.argv[1] == "1"
+if tune:
+    from fcndepth.device import keep_freed_memory
+    assert keep_freed_memory() and keep_freed_memory()
+x = torch.empty(64 << 20, dtype=torch.uint8)  # 64 MiB, above any mmap threshold
+x.fill_(1)
+print(libc.mallinfo2().hblkhd >= (64 << 20))
+"""
+
+
+def _mmapped(tune: bool) -> bool:
+    out = subprocess.run([sys.executable, "-c", PROBE, "1" if tune else "0"], capture_output=True, text=True,
+                         check=True)
+    return out.stdout.strip() == "True"
+
+
+@pytest.mark.skipif(not GLIBC, reason="keep_freed_memory tunes glibc's malloc; this C library is not glibc")
+def test_large_tensors_come_from_the_heap_once_tuned() -> None:
+    libc = ctypes.CDLL(ctypes.util.find_library("c"))
+    if not hasattr(libc, "mallinfo2"):
+        pytest.skip("glibc before 2.33 has no mallinfo2 to observe the allocator")
+    assert _mmapped(tune=False), "by default glibc serves a 64 MiB block with mmap"
+    assert not _mmapped(tune=True), "after keep_freed_memory the block must come from the heap"
+
+
+@pytest.mark.parametrize("setting", [True, False])
+def test_run_task_applies_the_setting(setting, compose_cfg, monkeypatch) -> None:
+    import fcndepth.device as device
+    import fcndepth.tasks.aggregate as aggregate
+    from fcndepth.tasks import run_task
+
+    calls = []
+    monkeypatch.setattr(device, "keep_freed_memory", lambda: calls.append(1) or True)
+    monkeypatch.setattr(aggregate, "run", lambda cfg: {"ran": True})
+    cfg = compose_cfg(["task=aggregate", f"malloc_keep_freed={str(setting).lower()}"])
+    assert run_task(cfg) == {"ran": True}
+    assert calls == ([1] if setting else [])
