@@ -1,4 +1,4 @@
-"""Depth metrics (one implementation, in torch) and the evaluator that accumulates them over a test set.
+"""Depth metrics (one implementation, float64 numpy on the CPU) and the evaluator that accumulates them over a test set.
 
 The formulas and the protocol follow monodepth2's ``evaluate_depth.py`` (Godard et al., ICCV 2019), with
 ``log10`` and ``si_log`` added:
@@ -32,6 +32,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import torch
 
 from fcndepth.checks import check_shape
@@ -117,11 +118,9 @@ def crop_mask(height: int, width: int, crop: str, device: torch.device | None = 
     return mask
 
 
-def _median(x: torch.Tensor) -> torch.Tensor:
-    """Return numpy's median of a 1-D tensor (mean of the two middle values for an even count)."""
-    s = torch.sort(x).values
-    n = s.numel()
-    return (s[(n - 1) // 2] + s[n // 2]) / 2
+def _median(x: np.ndarray) -> float:
+    """Return numpy's median of a 1-D array (the mean of the two middle values for an even count)."""
+    return float(np.median(x))
 
 
 def _check_range(min_depth_m: float, max_depth_m: float) -> tuple[float, float]:
@@ -131,20 +130,20 @@ def _check_range(min_depth_m: float, max_depth_m: float) -> tuple[float, float]:
     return lo, hi
 
 
-def _bilinear_axis(n_in: int, n_out: int, index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def _bilinear_axis(n_in: int, n_out: int, index: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Return the two source indices and the weight of the second along one axis of a bilinear resize.
 
     The rule of ``F.interpolate(mode="bilinear", align_corners=False)`` (half-pixel centres, OpenCV's
     ``INTER_LINEAR``): output ``i`` reads source ``max(0, (i + 0.5) * n_in / n_out - 0.5)``.
     """
-    src = ((index.to(torch.float64) + 0.5) * (n_in / n_out) - 0.5).clamp_min(0.0)
-    lo = src.floor().long().clamp_max(n_in - 1)
-    hi = (lo + 1).clamp_max(n_in - 1)
+    src = np.maximum((index + 0.5) * (n_in / n_out) - 0.5, 0.0)
+    lo = np.minimum(np.floor(src).astype(np.int64), n_in - 1)
+    hi = np.minimum(lo + 1, n_in - 1)
     return lo, hi, src - lo
 
 
-def sample_bilinear(pred: torch.Tensor, size: tuple[int, int], b: torch.Tensor, y: torch.Tensor, x: torch.Tensor
-                    ) -> torch.Tensor:
+def sample_bilinear(pred: np.ndarray, size: tuple[int, int], b: np.ndarray, y: np.ndarray, x: np.ndarray
+                    ) -> np.ndarray:
     """Return ``F.interpolate(pred, size, mode="bilinear", align_corners=False)[b, 0, y, x]`` without resizing.
 
     Only the counted pixels are interpolated (a KITTI frame counts a few percent of its pixels), in float64.
@@ -152,7 +151,7 @@ def sample_bilinear(pred: torch.Tensor, size: tuple[int, int], b: torch.Tensor, 
     Args:
         pred: (B, 1, h, w) float64 predictions.
         size: the (H, W) of the resize.
-        b, y, x: (N,) long indices of the output pixels to compute.
+        b, y, x: (N,) integer indices of the output pixels to compute.
     """
     h, w = pred.shape[-2:]
     y0, y1, wy = _bilinear_axis(h, size[0], y)
@@ -182,13 +181,13 @@ class CountedPixels:
 
     shape: tuple[int, int, int]
     protocol: tuple[float, float, str]
-    index: torch.Tensor
-    image: torch.Tensor
-    y: torch.Tensor
-    x: torch.Tensor
+    index: np.ndarray
+    image: np.ndarray
+    y: np.ndarray
+    x: np.ndarray
     counts: list[int]
-    gt: torch.Tensor
-    log_gt: torch.Tensor
+    gt: np.ndarray
+    log_gt: np.ndarray
 
 
 def counted_pixels(
@@ -205,20 +204,21 @@ def counted_pixels(
     check_shape(valid, list(gt.shape), "metrics valid")
     if valid.dtype != torch.bool:
         raise ShapeError(f"metrics valid: expected a bool mask, got dtype {valid.dtype}")
-    gt = gt.detach()
     b, height, width = gt.shape[0], gt.shape[-2], gt.shape[-1]
+    depth = gt.detach()[:, 0].cpu().numpy()
     # Gather the measured pixels first (a few percent of a KITTI frame), then test the depth range and the crop
     # on them alone; nonzero keeps row-major order, so each image's pixels are one contiguous segment.
-    image, y, x = valid[:, 0].nonzero(as_tuple=True)
-    index = (image * height + y) * width + x
-    g = gt.reshape(-1)[index]
-    keep = torch.isfinite(g) & (g > lo) & (g < hi)
+    image, y, x = np.nonzero(valid[:, 0].cpu().numpy())
+    g = depth[image, y, x]
+    keep = np.isfinite(g) & (g > lo) & (g < hi)
     r0, r1, c0, c1 = crop_box(height, width, crop)
     if (r0, r1, c0, c1) != (0, height, 0, width):
         keep &= (y >= r0) & (y < r1) & (x >= c0) & (x < c1)
-    index, image, y, x, g = index[keep], image[keep], y[keep], x[keep], g[keep].double()
-    counts = torch.bincount(image, minlength=b).tolist()
-    return CountedPixels((b, height, width), (lo, hi, str(crop)), index, image, y, x, counts, g, torch.log(g))
+    image, y, x = image[keep], y[keep], x[keep]
+    g = g[keep].astype(np.float64)
+    counts = np.bincount(image, minlength=b).tolist()
+    return CountedPixels((b, height, width), (lo, hi, str(crop)), (image * height + y) * width + x, image, y, x,
+                         counts, g, np.log(g))
 
 
 def error_sums(
@@ -233,8 +233,9 @@ def error_sums(
 ) -> dict[str, torch.Tensor]:
     """Return per-image float64 sums (keys ``_SUM_KEYS``) and ``scale`` (B,), the median ratio or 1.
 
-    Only the counted pixels are computed: a prediction of another size is interpolated at those pixels alone
-    (the values a full bilinear resize would give there).
+    Only the counted pixels are computed, on the CPU in float64 numpy (per-call costs of a few microseconds,
+    where small torch ops pay a thread wake-up each); a prediction of another size is interpolated at those
+    pixels alone (the values a full bilinear resize would give there).
 
     Args:
         pred: (B, 1, h, w) predicted depth in metres; resized bilinearly to gt's H×W where it differs.
@@ -245,6 +246,9 @@ def error_sums(
         crop: ``none``, ``garg``, ``eigen`` or ``bottom_half``.
         median_scaling: scale each image's prediction by median(gt) / median(pred) over counted pixels.
         counted: the batch's :func:`counted_pixels` under the same protocol, to reuse (sweeps).
+
+    Returns:
+        float64 (B,) CPU tensors.
 
     Raises:
         ShapeError: on mismatched shapes, a non-bool ``valid``, non-finite predictions, or ``counted`` for
@@ -258,44 +262,47 @@ def error_sums(
         raise ShapeError(f"metrics counted: gathered under {counted.protocol}, asked for {(lo, hi, crop)}")
     b, height, width = counted.shape
     check_shape(pred, [b, 1, "h", "w"], "metrics pred")
-    pred = pred.detach()
-    if not bool(torch.isfinite(pred).all()):
+    values = pred.detach().cpu().double().numpy()
+    if not np.isfinite(values).all():
         raise ShapeError("metrics pred: predictions contain NaN or infinity")
-    if pred.shape[-2:] != (height, width):
-        p = sample_bilinear(pred.double(), (height, width), counted.image, counted.y, counted.x)
+    if values.shape[-2:] != (height, width):
+        p = sample_bilinear(values, (height, width), counted.image, counted.y, counted.x)
     else:
-        p = pred.reshape(-1)[counted.index].double()
-    counts = counted.counts
-    # Image by image: each image's counted pixels are one contiguous segment, small enough to stay in cache.
-    rows, scales = [], []
-    segments = zip(p.split(counts), counted.gt.split(counts), counted.log_gt.split(counts))
-    for p_i, g_i, log_g in segments:
-        scale = _median(g_i) / _median(p_i) if median_scaling and p_i.numel() else counted.gt.new_ones(())
-        scales.append(scale)
-        if not p_i.numel():
-            rows.append(counted.gt.new_zeros(len(_SUM_KEYS) - 1))
+        p = values.reshape(-1)[counted.index]
+    totals = np.zeros((b, len(_SUM_KEYS) - 1))
+    scales = np.ones(b)
+    start = 0
+    # Image by image: each image's counted pixels are one contiguous segment.
+    for i, n in enumerate(counted.counts):
+        if not n:
             continue
-        p_i = (p_i * scale if median_scaling else p_i).clamp(lo, hi)
+        seg = slice(start, start + n)
+        start += n
+        p_i, g_i = p[seg], counted.gt[seg]
+        if median_scaling:
+            scales[i] = _median(g_i) / _median(p_i)
+            p_i = p_i * scales[i]
+        p_i = np.clip(p_i, lo, hi)
         err = p_i - g_i
         sq = err * err
-        d = torch.log(p_i) - log_g
-        abs_d = d.abs()
-        ratio = torch.maximum(p_i / g_i, g_i / p_i)
-        rows.append(torch.stack([
-            (err.abs() / g_i).sum(),
+        d = np.log(p_i) - counted.log_gt[seg]
+        ratio = np.maximum(p_i / g_i, g_i / p_i)
+        totals[i] = (
+            (np.abs(err) / g_i).sum(),
             (sq / g_i).sum(),
             sq.sum(),
             (d * d).sum(),
             # log10 p - log10 g = d / ln 10 (equal to float rounding, one log fewer per pixel)
-            abs_d.sum() / math.log(10.0),
+            np.abs(d).sum() / math.log(10.0),
             d.sum(),
-            (ratio < 1.25).sum(),
-            (ratio < 1.25**2).sum(),
-            (ratio < 1.25**3).sum(),
-        ]))
-    totals = torch.stack(rows)
-    n = torch.tensor(counts, dtype=torch.float64, device=p.device)
-    return {"n": n, **{k: totals[:, j] for j, k in enumerate(_SUM_KEYS[1:])}, "scale": torch.stack(scales)}
+            np.count_nonzero(ratio < 1.25),
+            np.count_nonzero(ratio < 1.25**2),
+            np.count_nonzero(ratio < 1.25**3),
+        )
+    sums = {"n": torch.tensor(counted.counts, dtype=torch.float64)}
+    sums.update({k: torch.from_numpy(totals[:, j]) for j, k in enumerate(_SUM_KEYS[1:])})
+    sums["scale"] = torch.from_numpy(scales)
+    return sums
 
 
 def metrics_from_sums(sums: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:

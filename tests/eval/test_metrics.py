@@ -296,10 +296,10 @@ def test_sample_bilinear_equals_a_full_resize(src, dst) -> None:
 
     g = torch.Generator().manual_seed(3)
     pred = torch.rand(2, 1, *src, generator=g, dtype=torch.float64) * 50
-    full = torch.nn.functional.interpolate(pred, size=dst, mode="bilinear", align_corners=False)
-    b, _, y, x = torch.meshgrid(*(torch.arange(n) for n in full.shape), indexing="ij")
-    got = sample_bilinear(pred, dst, b.reshape(-1), y.reshape(-1), x.reshape(-1))
-    assert torch.allclose(got, full.reshape(-1), rtol=1e-12, atol=1e-12)
+    full = torch.nn.functional.interpolate(pred, size=dst, mode="bilinear", align_corners=False).numpy()
+    b, _, y, x = np.meshgrid(*(np.arange(n) for n in full.shape), indexing="ij")
+    got = sample_bilinear(pred.numpy(), dst, b.reshape(-1), y.reshape(-1), x.reshape(-1))
+    assert np.allclose(got, full.reshape(-1), rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize(("crop", "median_scaling", "pred_hw"), [("none", False, None), ("garg", True, (12, 20)),
