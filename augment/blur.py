@@ -28,10 +28,19 @@ from fcndepth.augment.filtering import (
 )
 from fcndepth.augment.params import check_range
 from fcndepth.augment.planes import TILE as PLANE_TILE
-from fcndepth.augment.planes import check_layout, correlate_planes, disk_blur_planes, use_planes
+from fcndepth.augment.planes import (
+    check_layout,
+    correlate_planes,
+    disk_blur_planes,
+    separable_planes,
+    use_planes,
+)
 from fcndepth.checks import check_image
 
 GAUSSIAN_TRUNCATE = 4.0
+# On a CPU batch without autograd, radii below this are computed exactly on OpenCV's separable filter (its cost
+# grows with the radius; from about 5 px the reduced-resolution path is faster).
+OPENCV_EXACT_BELOW_PX = 5.0
 # Reduced-resolution blur: one exact sample every floor(sigma / this) pixels (see decimation_step).
 DECIMATION_SIGMA_PER_STEP = 1.5
 # Tiling of the banded matrix products (outputs per tile; see blur_tile).
@@ -74,7 +83,9 @@ def gaussian_blur(image: torch.Tensor, radius_px: float, border_type: str = "rep
     Radii below 3 px are computed exactly at full resolution (tiled banded matrix products, agreeing with
     ``scipy.ndimage.gaussian_filter(mode="nearest")`` to float rounding). From 3 px the blur is evaluated exactly
     every :func:`decimation_step` pixels and interpolated by cubics, within 1.5/255 (max) and 0.1/255 (mean) of
-    the exact result, at a cost that no longer grows with the radius.
+    the exact result, at a cost that no longer grows with the radius. On a CPU batch without autograd, radii
+    below ``OPENCV_EXACT_BELOW_PX`` (5 px) are computed exactly on OpenCV's separable filter, plane by plane in
+    threads (:mod:`fcndepth.augment.planes`), the input range checked in the same pass.
 
     Args:
         image: (B, 3, H, W) float image in [0, 1].
@@ -93,10 +104,15 @@ def gaussian_blur(image: torch.Tensor, radius_px: float, border_type: str = "rep
         >>> out.shape
         torch.Size([2, 3, 32, 48])
     """
-    check_image(image, "image")
     check_border_type(border_type)
     sigma = check_range(radius_px, "radius_px", 0.0)
     radius = int(GAUSSIAN_TRUNCATE * sigma + 0.5)
+    if radius > 0 and sigma < OPENCV_EXACT_BELOW_PX and use_planes(image):
+        # Exact on OpenCV's separable filter, the range check in the same pass.
+        check_layout(image, "image")
+        kernel = gaussian_kernel1d(sigma)
+        return separable_planes(image, kernel, kernel, border_type, clamp_unit=True, check_name="image")
+    check_image(image, "image")
     if radius == 0:
         return image.clone()
     return gaussian_blur_unchecked(image, sigma, border_type, decimation_step(sigma))
@@ -169,8 +185,15 @@ def _gaussian(sigma: float):
 
 
 def motion_kernel(length_px: int, angle_deg: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    """Return the (K, K) motion-blur kernel of kornia (a centred line of ``length_px`` at ``angle_deg``), K odd."""
-    length = int(check_range(length_px, "length_px", 1.0))
+    """Return the (K, K) motion-blur kernel of kornia (a centred line of ``length_px`` at ``angle_deg``), K odd.
+
+    Cached (both frames of a pair, and presets, ask for the same kernel); treat the result as read-only.
+    """
+    return _motion_kernel(int(check_range(length_px, "length_px", 1.0)), float(angle_deg), dtype, device)
+
+
+@functools.lru_cache(maxsize=64)
+def _motion_kernel(length: int, angle_deg: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
     size = length if length % 2 == 1 else length + 1
     angle = torch.tensor([float(angle_deg)], dtype=torch.float64)
     kernel = get_motion_kernel2d(size, angle, direction=torch.tensor([0.0], dtype=torch.float64), mode="bilinear")
@@ -182,8 +205,9 @@ def motion_blur(
 ) -> torch.Tensor:
     """Return ``image`` blurred along a straight line of ``length_px`` pixels at ``angle_deg`` (camera shake).
 
-    The kernel is kornia's ``get_motion_kernel2d`` (a centred line, bilinear rotation, sum 1); long kernels are
-    applied through the FFT, short ones directly.
+    The kernel is kornia's ``get_motion_kernel2d`` (a centred line, bilinear rotation, sum 1). On a CPU batch
+    without autograd it runs on OpenCV's direct filter over the kernel's non-zero taps, tiled
+    (:mod:`fcndepth.augment.planes`); otherwise kornia's ``filter2d`` for short kernels and the FFT for long ones.
 
     Args:
         image: (B, 3, H, W) float image in [0, 1].
@@ -231,6 +255,9 @@ def defocus_blur(
     image: torch.Tensor, radius_px: float, alias_sigma_px: float = 0.5, border_type: str = "replicate"
 ) -> torch.Tensor:
     """Return ``image`` blurred by an out-of-focus disk of ``radius_px`` (ImageNet-C's defocus blur).
+
+    On a CPU batch without autograd: OpenCV's direct filter for kernels up to 11×11, else the disk's rows as
+    running sums plus the separable edge smoothing (:mod:`fcndepth.augment.planes`); otherwise the FFT.
 
     Args:
         image: (B, 3, H, W) float image in [0, 1].

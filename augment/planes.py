@@ -161,6 +161,20 @@ def correlate_planes(x: torch.Tensor, kernel: torch.Tensor, border_type: str = "
     return map_planes(run, x, clamp_unit, check_name)
 
 
+def separable_planes(x: torch.Tensor, kernel_y: torch.Tensor, kernel_x: torch.Tensor, border_type: str = "replicate",
+                     clamp_unit: bool = False, check_name: str | None = None) -> torch.Tensor:
+    """Return ``x`` correlated with ``kernel_y`` along H and ``kernel_x`` along W (OpenCV ``sepFilter2D``).
+
+    The exact separable correlation under the border rule, up to float rounding; options as
+    :func:`correlate_planes`.
+    """
+    ky = kernel_y.detach().to(device="cpu", dtype=x.dtype).numpy()
+    kx = kernel_x.detach().to(device="cpu", dtype=x.dtype).numpy()
+    border = BORDERS[border_type]
+    return map_planes(lambda s, d: cv2.sepFilter2D(s, -1, kx, ky, dst=d, borderType=border), x, clamp_unit,
+                      check_name)
+
+
 def disk_offsets(radius: float) -> list[tuple[int, int]]:
     """Return ``(dy, a)`` for each row of the binary disk ``dx^2 + dy^2 <= radius^2``: it spans ``|dx| <= a``."""
     reach = math.ceil(radius)
@@ -216,7 +230,8 @@ def disk_blur_planes(x: torch.Tensor, radius: float, smooth: torch.Tensor, borde
     def run(src: np.ndarray, dst: np.ndarray) -> None:
         padded = cv2.copyMakeBorder(src, pad_y, pad_y, pad_x, pad_x, border)
         sums = np.zeros((padded.shape[0], padded.shape[1] + 1), dtype=np.float64)
-        np.cumsum(padded.astype(np.float64) - 0.5, axis=1, out=sums[:, 1:])
+        padded -= 0.5
+        np.cumsum(padded, axis=1, dtype=np.float64, out=sums[:, 1:])
         # the disk means (less 0.5) on the (h + 2 gr, w + 2 gr) region that the smoothing reads
         disk = np.empty((h + 2 * gr, w + 2 * gr), dtype=dtype)
         _correlate_valid(sums.astype(dtype, copy=False), tiles, h + 2 * gr, w + 2 * gr, disk)

@@ -9,6 +9,7 @@ import torch
 from PIL import Image, ImageFilter
 
 from fcndepth.augment.blur import (
+    OPENCV_EXACT_BELOW_PX,
     DefocusBlur,
     GaussianBlur,
     MotionBlur,
@@ -34,13 +35,29 @@ class TestGaussianBlur:
         assert np.abs(out - ref).max() < 1e-5
 
     @pytest.mark.parametrize("radius", [3.0, 4.0, 6.0, 10.0, 17.0])
-    def test_reduced_resolution_within_tolerance(self, images, radius):
+    @pytest.mark.parametrize("grad", [False, True])
+    def test_reduced_resolution_within_tolerance(self, images, radius, grad):
         # Stated tolerance of the reduced-resolution path against the exact blur: max 1.5/255, mean 0.1/255.
+        # With a gradient (or from OPENCV_EXACT_BELOW_PX without one) the reduced-resolution path runs.
         assert decimation_step(radius) > 1
-        out = to_numpy(gaussian_blur(images, radius))
+        out = to_numpy(gaussian_blur(images.clone().requires_grad_(grad), radius).detach())
         ref = ndi.gaussian_filter(to_numpy(images), (0, radius, radius, 0), mode="nearest", truncate=4.0)
         err = np.abs(out - ref)
         assert err.max() <= 1.5 / 255 and err.mean() <= 0.1 / 255
+        if not grad and radius < OPENCV_EXACT_BELOW_PX:
+            assert err.max() < 1e-5  # the CPU path without autograd is exact there
+
+    @pytest.mark.parametrize("border", ["replicate", "reflect"])
+    def test_opencv_path_is_exact_in_float64(self, images, border):
+        x = images.double()
+        out = to_numpy(gaussian_blur(x, 2.5, border_type=border))
+        mode = "nearest" if border == "replicate" else "mirror"
+        ref = np.clip(ndi.gaussian_filter(to_numpy(x), (0, 2.5, 2.5, 0), mode=mode, truncate=4.0), 0, 1)
+        assert np.abs(out - ref).max() < 1e-12
+        bad = images.clone()
+        bad[0, 1, 2, 3] = 1.5
+        with pytest.raises(ShapeError, match=r"image: expected values in \[0, 1\], got range \[.*, 1\.5\]"):
+            gaussian_blur(bad, 2.5)
 
     def test_reflect_matches_scipy_mirror(self, images):
         out = to_numpy(gaussian_blur(images, 2.0, border_type="reflect"))
