@@ -13,11 +13,15 @@ from fcndepth.augment.digital import jpeg, pixelate
 from fcndepth.augment.noise import gaussian_noise, low_light, shot_noise
 from fcndepth.augment.pair import PairCorruption
 from fcndepth.augment.params import check_range
-from fcndepth.augment.weather import fog, haze, plasma_field, rain, snow
+from fcndepth.augment.weather import apply_haze, fog, plasma_field, rain, snow, transmission
 
 
 class PairHaze(PairCorruption):
-    """Haze ``J t + A (1 - t)``, ``t = exp(-beta d)`` from frame t's dense depth (used for both frames)."""
+    """Haze ``J t + A (1 - t)``, ``t = exp(-beta d)`` from frame t's dense depth (used for both frames).
+
+    The transmission is computed (and the depth checked) once per pair: the first frame's call keeps it in the
+    pair's ``params``, which both frames share and which live for one call.
+    """
 
     needs_depth = True
 
@@ -28,7 +32,9 @@ class PairHaze(PairCorruption):
         self.min_valid_fraction = check_range(min_valid_fraction, "min_valid_fraction", 0.0, 1.0)
 
     def apply(self, images: torch.Tensor, params: dict[str, Any], depth: Any, generator: Any) -> torch.Tensor:
-        return haze(images, depth, self.beta_per_m, self.airlight, self.min_valid_fraction)
+        if "transmission" not in params:
+            params["transmission"] = transmission(depth, self.beta_per_m, images, self.min_valid_fraction)
+        return apply_haze(images, params["transmission"], self.airlight)
 
 
 class PairFog(PairCorruption):

@@ -8,6 +8,7 @@ used by the ops themselves.
 from __future__ import annotations
 
 import io
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -91,6 +92,45 @@ def _rain(n: int, height: int, width: int, rng: np.random.Generator) -> PerImage
     return run
 
 
+def plasma_numpy(height: int, width: int, roughness: float, rng: np.random.Generator) -> np.ndarray:
+    """Return an (height, width) float32 diamond-square plasma fractal in [0, 1], in numpy (as ImageNet-C's fog).
+
+    The grid is the smallest ``2^k + 1`` square that holds the field; each octave sets square centres to the mean
+    of their four corners and edge midpoints to the mean of their (up to four) neighbours, plus uniform noise
+    whose amplitude shrinks by ``roughness`` per octave; the crop is normalised to [0, 1].
+    """
+    n = 1 << max(1, math.ceil(math.log2(max(height, width, 2) - 1)))
+    grid = np.zeros((n + 1, n + 1))
+    grid[::n, ::n] = rng.uniform(-1.0, 1.0, (2, 2))
+    step, amp = n, 1.0
+    while step > 1:
+        half = step // 2
+        corners = grid[::step, ::step]
+        centres = (corners[:-1, :-1] + corners[1:, :-1] + corners[:-1, 1:] + corners[1:, 1:]) / 4
+        centres += amp * rng.uniform(-1.0, 1.0, centres.shape)
+        grid[half::step, half::step] = centres
+        # midpoints of vertical edges (rows half::step, columns ::step): two corners, up to two centres
+        total = corners[:-1, :] + corners[1:, :]
+        count = np.full(total.shape, 2.0)
+        total[:, :-1] += centres
+        total[:, 1:] += centres
+        count[:, :-1] += 1
+        count[:, 1:] += 1
+        grid[half::step, ::step] = total / count + amp * rng.uniform(-1.0, 1.0, total.shape)
+        # midpoints of horizontal edges (rows ::step, columns half::step)
+        total = corners[:, :-1] + corners[:, 1:]
+        count = np.full(total.shape, 2.0)
+        total[:-1, :] += centres
+        total[1:, :] += centres
+        count[:-1, :] += 1
+        count[1:, :] += 1
+        grid[::step, half::step] = total / count + amp * rng.uniform(-1.0, 1.0, total.shape)
+        step, amp = half, amp * roughness
+    field = grid[:height, :width]
+    field = field - field.min()
+    return (field / max(float(field.max()), 1e-12)).astype(np.float32)
+
+
 def reference_for(
     corruption: PairCorruption, depth_m: np.ndarray, field: np.ndarray, seed: int = 0
 ) -> tuple[str, PerImage]:
@@ -137,14 +177,18 @@ def reference_for(
         t = np.exp(-c.beta_per_m * depth_m)[..., None].astype(np.float32)
         return "numpy", lambda im: _u8(_f(im) * t + c.airlight * (1 - t))
     if kind == "PairFog":
-        f = field[..., None].astype(np.float32)
+        from fcndepth.augment.weather import FIELD_REDUCTION
 
         def fog(im: np.ndarray) -> np.ndarray:
+            # A fresh field per image, grown at the reduced size ours uses and enlarged bilinearly.
+            h, w = im.shape[:2]
+            small = plasma_numpy(-(-h // FIELD_REDUCTION), -(-w // FIELD_REDUCTION), c.roughness, rng)
+            f = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)[..., None]
             x = _f(im)
             peak = x.max()
             return _u8((x + c.strength * f) * peak / (peak + c.strength))
 
-        return "numpy (field precomputed)", fog
+        return "numpy diamond-square field per image, as ImageNet-C", fog
     if kind == "PairGaussianNoise":
         return "numpy", lambda im: _u8(_f(im) + rng.normal(size=im.shape, scale=c.sigma).astype(np.float32))
     if kind == "PairShotNoise":

@@ -45,9 +45,20 @@ def check_image(x: torch.Tensor, name: str = "image", channels: int | None = 3) 
     if not x.is_floating_point():
         raise ShapeError(f"{name}: expected a float image in [0, 1], got dtype {x.dtype}")
     if x.numel():
-        lo, hi = (float(v) for v in torch.aminmax(x.detach()))
+        lo, hi = (float(v) for v in torch.aminmax(memory_order_view(x.detach())))
         if not (lo >= 0.0 and hi <= 1.0):
             raise ShapeError(f"{name}: expected values in [0, 1], got range [{lo:.4g}, {hi:.4g}]")
+
+
+def memory_order_view(x: torch.Tensor) -> torch.Tensor:
+    """Return ``x`` permuted so that its axes run in memory order (outermost first): a contiguous view of a dense
+    tensor in any layout, e.g. (B, H, W, C) for a channels-last batch.
+
+    Order-free reductions (min, max, sums) over the view visit memory sequentially; over a channels-last batch
+    taken as (B, C, H, W) torch's ``aminmax`` is about 6 times as slow.
+    """
+    order = sorted(range(x.dim()), key=lambda d: (-x.stride(d), d))
+    return x.permute(order)
 
 
 def check_same_hw(a: torch.Tensor, b: torch.Tensor, name_a: str, name_b: str) -> None:

@@ -26,8 +26,10 @@ class TestJpeg:
         # Stated tolerance: mean |ours - Pillow| <= 0.012 (3 levels of 255), and at most half of Pillow's own
         # mean error against the original at qualities <= 25 (the codecs agree far better than either matches
         # the original image).
+        # kornia's differentiable codec (the path a gradient takes); without one, jpeg *is* Pillow's round trip
+        # (tests/augment/test_fast_paths.py).
         ref = np.stack([_pillow_jpeg(f, quality) for f in frames_uint8])
-        out = to_numpy(jpeg(images, quality))
+        out = to_numpy(jpeg(images.clone().requires_grad_(True), quality))
         diff = np.abs(out - ref).mean()
         assert diff <= 0.012
         if quality <= 25:

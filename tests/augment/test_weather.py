@@ -91,3 +91,22 @@ class TestRainSnow:
         assert torch.allclose(out.permute(0, 2, 3, 1)[bright], images.permute(0, 2, 3, 1)[bright], atol=1e-5)
         new_l = (out.amax(1) + out.amin(1)) / 2
         assert torch.allclose(new_l[dark], (2 * lightness[dark]).clamp(max=1), atol=1e-4)
+
+
+def test_the_benchmark_fog_reference_grows_a_fractal_per_image():
+    """The per-image numpy fog reference of task=bench_corruptions: a diamond-square field in [0, 1], seeded,
+    fresh for each image, rougher with a larger roughness."""
+    from fcndepth.augment.reference import plasma_numpy
+
+    a = plasma_numpy(94, 311, 0.5, np.random.default_rng(0))
+    assert a.shape == (94, 311) and a.dtype == np.float32 and a.min() == 0.0 and a.max() == 1.0
+    assert np.array_equal(a, plasma_numpy(94, 311, 0.5, np.random.default_rng(0)))
+    rng = np.random.default_rng(1)
+    assert not np.array_equal(plasma_numpy(94, 311, 0.5, rng), plasma_numpy(94, 311, 0.5, rng))
+
+    def roughness(f):
+        return np.abs(np.diff(f, axis=1)).mean()
+
+    smooth = np.mean([roughness(plasma_numpy(64, 64, 0.4, np.random.default_rng(s))) for s in range(5)])
+    rough = np.mean([roughness(plasma_numpy(64, 64, 0.8, np.random.default_rng(s))) for s in range(5)])
+    assert rough > 2 * smooth

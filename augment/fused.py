@@ -1,0 +1,105 @@
+"""Helpers of the CPU fast paths that the corruptions take when no gradient is recorded (docs/augment.md).
+
+A (4, 3, 375, 1242) float32 batch is 22 MB. Written as a chain of torch expressions, a pointwise op allocates a
+fresh image-sized temporary per step (page faults on first touch); the fast paths allocate the output once and
+run every later step in place on it, in the batch's own memory layout, image by image (:func:`map_checked`):
+each image's [0, 1] check runs just before its steps, so the image (5.6 MB) is read from cache by the op. Why
+not smaller, cache-sized chunks: under
+``OMP_WAIT_POLICY=PASSIVE`` every torch call cost about 40 us of thread wake-up on the 2-core machine whatever
+its size, so a chunk loop (48 chunks of 128 K values per batch, 6 steps each) took 15-37 ms against 10 ms for
+the same steps on the whole batch. Per-image work in OpenCV runs in a thread pool (:func:`map_images`). The ops
+keep their plain torch (or kornia) expression for autograd and other devices; :func:`use_fused` picks the path.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+
+import torch
+
+from fcndepth.checks import check_image, check_shape, memory_order_view
+
+#: Exponents for which ``torch.pow`` takes an exact fast path (a product or a square root).
+EXACT_POWERS = (0.5, 1.0, 2.0, 3.0)
+
+
+def use_fused(image: object, *params: object) -> bool:
+    """Return whether the fast path applies: a non-empty CPU tensor and no gradient to record through any input."""
+    if not isinstance(image, torch.Tensor) or image.device.type != "cpu" or not image.numel():
+        return False
+    if not torch.is_grad_enabled():
+        return True
+    return not any(isinstance(p, torch.Tensor) and p.requires_grad for p in (image, *params))
+
+
+def is_channels_last(x: torch.Tensor) -> bool:
+    """Return whether ``x`` is laid out (B, H, W, C) in memory and not also contiguous as (B, C, H, W).
+
+    ``torch.from_numpy(hwc_frames).permute(0, 3, 1, 2)`` gives that layout, and elementwise ops keep it.
+    """
+    return x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous()
+
+
+#: ``step(x, out, i, peak)``: write the op of image ``x`` (3, H, W) into ``out`` (3, H, W); ``peak`` is its maximum.
+ImageStep = Callable[[torch.Tensor, torch.Tensor, int, torch.Tensor], None]
+
+
+def map_checked(image: torch.Tensor, step: ImageStep, name: str = "image", layout: str = "keep") -> torch.Tensor:
+    """Return a fresh batch written by ``step`` image by image, each image's range checked just before its step.
+
+    One image (5.6 MB of float32 at 375x1242) stays in cache between the check and the op's first read of it,
+    where checking the whole batch first reads it from memory twice: a check and a copy took 16 ms per pair
+    this way against 31 ms.
+
+    Args:
+        image: (B, 3, H, W) float image batch.
+        step: the op on one image (``ImageStep``).
+        name: what the batch is called in error messages.
+        layout: ``"keep"`` (the input's memory layout where it is dense) or ``"channels_first"``.
+
+    Raises:
+        ShapeError: as :func:`fcndepth.checks.check_image` does, with the same messages (after the steps).
+    """
+    check_shape(image, ["B", 3, "H", "W"], name)
+    if not image.is_floating_point():
+        check_image(image, name)  # the dtype error
+    x = image.detach()
+    out = torch.empty_like(x) if layout == "keep" else torch.empty_like(x, memory_format=torch.contiguous_format)
+    in_range = True
+    for i in range(x.shape[0]):
+        lo, hi = torch.aminmax(memory_order_view(x[i]))
+        in_range = in_range and lo.item() >= 0.0 and hi.item() <= 1.0
+        step(x[i], out[i], i, hi)
+    if not in_range:
+        check_image(image, name)  # raises with the range of the whole batch
+    return out
+
+
+def power_into(x: torch.Tensor, exponent: float | torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+    """Write ``x ** exponent`` (``x >= 0``, exponent a float or broadcastable tensor > 0) into ``out``; return it.
+
+    ``torch.pow`` with a non-integer exponent runs unvectorised on the CPU (2.3 ns per float32 against 0.45 for
+    ``exp(exponent * log(x))``). The latter is within 2e-7 of the float64 power on [0, 1] (``x = 0`` gives
+    ``exp(-inf) = 0``); a float exponent in ``EXACT_POWERS`` keeps torch's exact product or square root.
+    """
+    if isinstance(exponent, float) and exponent in EXACT_POWERS:
+        return torch.pow(x, exponent, out=out)
+    torch.log(x, out=out)
+    return out.mul_(exponent).exp_()
+
+
+def map_images(fn: Callable[[int], None], count: int) -> None:
+    """Call ``fn(i)`` for ``i`` in ``range(count)`` in a thread pool of one thread per CPU; re-raise any error.
+
+    For per-image work in libraries that release the GIL (OpenCV, Pillow's codecs, numpy's large loops).
+    """
+    for _ in _image_pool().map(fn, range(count)):
+        pass
+
+
+@functools.lru_cache(maxsize=1)
+def _image_pool() -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1), thread_name_prefix="fcndepth-image")
