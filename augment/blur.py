@@ -39,8 +39,8 @@ from fcndepth.checks import check_image
 
 GAUSSIAN_TRUNCATE = 4.0
 # On a CPU batch without autograd, radii below this are computed exactly on OpenCV's separable filter (its cost
-# grows with the radius; from about 5 px the reduced-resolution path is faster).
-OPENCV_EXACT_BELOW_PX = 5.0
+# grows with the radius: at 10 px the reduced-resolution path is about as fast, and beyond it faster).
+OPENCV_EXACT_BELOW_PX = 8.0
 # Reduced-resolution blur: one exact sample every floor(sigma / this) pixels (see decimation_step).
 DECIMATION_SIGMA_PER_STEP = 1.5
 # Tiling of the banded matrix products (outputs per tile; see blur_tile).
@@ -84,7 +84,7 @@ def gaussian_blur(image: torch.Tensor, radius_px: float, border_type: str = "rep
     ``scipy.ndimage.gaussian_filter(mode="nearest")`` to float rounding). From 3 px the blur is evaluated exactly
     every :func:`decimation_step` pixels and interpolated by cubics, within 1.5/255 (max) and 0.1/255 (mean) of
     the exact result, at a cost that no longer grows with the radius. On a CPU batch without autograd, radii
-    below ``OPENCV_EXACT_BELOW_PX`` (5 px) are computed exactly on OpenCV's separable filter, plane by plane in
+    below ``OPENCV_EXACT_BELOW_PX`` (8 px) are computed exactly on OpenCV's separable filter, plane by plane in
     threads (:mod:`fcndepth.augment.planes`), the input range checked in the same pass.
 
     Args:

@@ -63,40 +63,49 @@ def _opencv_single_thread() -> Iterator[None]:
 
 def map_planes(fn: Callable[[np.ndarray, np.ndarray], None], x: torch.Tensor, clamp_unit: bool = False,
                check_name: str | None = None) -> torch.Tensor:
-    """Return a new (B, C, H, W) tensor whose planes are ``fn(src_plane, dst_plane)`` of ``x``'s, in threads.
+    """Return a new (B, C, H, W) tensor whose planes are ``fn(src, dst)`` of ``x``'s, in threads.
 
-    ``clamp_unit`` clips each finished plane to [0, 1] in the same thread, while it is still in cache.
-    ``check_name`` checks, plane by plane in the same threads, that ``x`` lies in [0, 1] (NaN fails), and
-    raises ``check_image``'s error for ``check_name`` after the pass (the result is then discarded).
+    A channels-last batch is handed over image by image as interleaved (H, W, C) arrays, which OpenCV filters
+    channel by channel, and the result keeps that layout; any other batch plane by plane as (H, W) arrays of
+    its contiguous (B, C, H, W) form. ``clamp_unit`` clips each finished array to [0, 1] in the same thread,
+    while it is still in cache. ``check_name`` checks, array by array in the same threads, that ``x`` lies in
+    [0, 1] (NaN fails), and raises ``check_image``'s error for ``check_name`` after the pass (the result is
+    then discarded).
 
     Raises:
         ShapeError: with ``check_name``, for values outside [0, 1].
     """
     global _pool, _pool_size
-    src = x.detach().contiguous()
-    out = torch.empty_like(src)
-    b, c, h, w = src.shape
-    n = b * c
-    src_planes, dst_planes = src.view(n, h, w).numpy(), out.view(n, h, w).numpy()
-    extrema = np.zeros((n, 2), dtype=np.float64)
+    b, c, h, w = x.shape
+    if c > 1 and x.is_contiguous(memory_format=torch.channels_last):
+        src = x.detach()
+        out = torch.empty_like(src)  # keeps channels-last
+        units = b
+        src_units, dst_units = src.permute(0, 2, 3, 1).numpy(), out.permute(0, 2, 3, 1).numpy()
+    else:
+        src = x.detach().contiguous()
+        out = torch.empty_like(src)
+        units = b * c
+        src_units, dst_units = src.view(units, h, w).numpy(), out.view(units, h, w).numpy()
+    extrema = np.zeros((units, 2), dtype=np.float64)
 
-    def plane(i: int) -> None:
-        if check_name is not None and src_planes[i].size:
-            extrema[i] = src_planes[i].min(), src_planes[i].max()
-        fn(src_planes[i], dst_planes[i])
+    def one(i: int) -> None:
+        if check_name is not None and src_units[i].size:
+            extrema[i] = src_units[i].min(), src_units[i].max()
+        fn(src_units[i], dst_units[i])
         if clamp_unit:
-            np.clip(dst_planes[i], 0.0, 1.0, out=dst_planes[i])
+            np.clip(dst_units[i], 0.0, 1.0, out=dst_units[i])
 
-    workers = max(1, min(torch.get_num_threads(), n))
+    workers = max(1, min(torch.get_num_threads(), units))
     with _opencv_single_thread():
         if workers == 1:
-            for i in range(n):
-                plane(i)
+            for i in range(units):
+                one(i)
         else:
             if _pool is None or _pool_size != workers:
                 _pool, _pool_size = ThreadPoolExecutor(workers, thread_name_prefix="planes"), workers
-            list(_pool.map(plane, range(n)))
-    if check_name is not None and n:
+            list(_pool.map(one, range(units)))
+    if check_name is not None and units:
         lo, hi = float(extrema[:, 0].min()), float(extrema[:, 1].max())
         if not (lo >= 0.0 and hi <= 1.0) or np.isnan(extrema).any():
             if np.isnan(extrema).any():
@@ -229,11 +238,13 @@ def disk_blur_planes(x: torch.Tensor, radius: float, smooth: torch.Tensor, borde
 
     def run(src: np.ndarray, dst: np.ndarray) -> None:
         padded = cv2.copyMakeBorder(src, pad_y, pad_y, pad_x, pad_x, border)
-        sums = np.zeros((padded.shape[0], padded.shape[1] + 1), dtype=np.float64)
+        if padded.ndim < src.ndim:  # OpenCV drops a trailing axis of length 1
+            padded = padded[..., None]
+        sums = np.zeros((padded.shape[0], padded.shape[1] + 1, *padded.shape[2:]), dtype=np.float64)
         padded -= 0.5
         np.cumsum(padded, axis=1, dtype=np.float64, out=sums[:, 1:])
         # the disk means (less 0.5) on the (h + 2 gr, w + 2 gr) region that the smoothing reads
-        disk = np.empty((h + 2 * gr, w + 2 * gr), dtype=dtype)
+        disk = np.empty((h + 2 * gr, w + 2 * gr, *src.shape[2:]), dtype=dtype)
         _correlate_valid(sums.astype(dtype, copy=False), tiles, h + 2 * gr, w + 2 * gr, disk)
         disk += 0.5
         if gr:

@@ -173,21 +173,31 @@ class TestOpenCVPlanes:
     """The CPU no-gradient engine (OpenCV per plane, tiled kernels, disk by running sums) against scipy in float64
     with both border rules, and against the differentiable torch path."""
 
+    @pytest.mark.parametrize("layout", [torch.contiguous_format, torch.channels_last])
     @pytest.mark.parametrize("border", ["replicate", "reflect"])
     @pytest.mark.parametrize(("op", "args"), [(motion_blur, (7, 20.0)), (motion_blur, (25, -33.0)),
-                                              (defocus_blur, (3.0, 0.1)), (defocus_blur, (7.5, 0.5))])
-    def test_float64_equals_scipy(self, images, border, op, args):
-        x = images.double()
-        kernel = (motion_kernel(*args, torch.float64, torch.device("cpu")) if op is motion_blur
-                  else disk_kernel(*args, torch.float64, torch.device("cpu"))).numpy()
-        out = to_numpy(op(x, *args, border_type=border))
+                                              (defocus_blur, (3.0, 0.1)), (defocus_blur, (7.5, 0.5)),
+                                              (gaussian_blur, (2.5,))])
+    def test_float64_equals_scipy(self, images, border, op, args, layout):
+        x = images.double().contiguous(memory_format=layout)
+        if op is gaussian_blur:
+            g = gaussian_kernel1d(args[0]).numpy()
+            kernel = np.outer(g, g)
+        else:
+            kernel = (motion_kernel(*args, torch.float64, torch.device("cpu")) if op is motion_blur
+                      else disk_kernel(*args, torch.float64, torch.device("cpu"))).numpy()
+        result = op(x, *args, border_type=border)
+        assert result.is_contiguous(memory_format=layout), "the engine keeps the batch's memory layout"
+        out = to_numpy(result)
         mode = "nearest" if border == "replicate" else "mirror"
         ref = np.clip(ndi.correlate(to_numpy(x), kernel[None, :, :, None], mode=mode), 0, 1)
         assert np.abs(out - ref).max() < 1e-12
 
-    @pytest.mark.parametrize(("op", "args"), [(motion_blur, (15, 40.0)), (defocus_blur, (6.0, 0.5))])
-    def test_equals_the_differentiable_path(self, images, op, args):
-        fast = op(images, *args)
+    @pytest.mark.parametrize(("op", "args"), [(motion_blur, (15, 40.0)), (defocus_blur, (6.0, 0.5)),
+                                              (gaussian_blur, (2.0,))])
+    @pytest.mark.parametrize("layout", [torch.contiguous_format, torch.channels_last])
+    def test_equals_the_differentiable_path(self, images, op, args, layout):
+        fast = op(images.contiguous(memory_format=layout), *args)
         slow = op(images.clone().requires_grad_(True), *args)
         assert slow.requires_grad
         assert torch.allclose(fast, slow.detach(), atol=2e-6)
