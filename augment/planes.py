@@ -61,16 +61,16 @@ def _opencv_single_thread() -> Iterator[None]:
         cv2.setNumThreads(before)
 
 
-def map_planes(fn: Callable[[np.ndarray, np.ndarray], None], x: torch.Tensor, clamp_unit: bool = False,
+def map_planes(fn: Callable[[np.ndarray, np.ndarray], None], x: torch.Tensor, clamp_unit: bool | str = False,
                check_name: str | None = None) -> torch.Tensor:
     """Return a new (B, C, H, W) tensor whose planes are ``fn(src, dst)`` of ``x``'s, in threads.
 
     A channels-last batch is handed over image by image as interleaved (H, W, C) arrays, which OpenCV filters
-    channel by channel, and the result keeps that layout; any other batch plane by plane as (H, W) arrays of
-    its contiguous (B, C, H, W) form. ``clamp_unit`` clips each finished array to [0, 1] in the same thread,
-    while it is still in cache. ``check_name`` checks, array by array in the same threads, that ``x`` lies in
-    [0, 1] (NaN fails), and raises ``check_image``'s error for ``check_name`` after the pass (the result is
-    then discarded).
+    channel by channel, and the result keeps that layout; any other batch plane by plane as (H, W) arrays of its
+    contiguous (B, C, H, W) form. ``clamp_unit`` clips each finished array to [0, 1] in the same thread, while it is
+    still in cache (``"upper"``: only to 1, for non-negative kernels on [0, 1] input). ``check_name`` checks, array
+    by array in the same threads, that ``x`` lies in [0, 1] (NaN fails), and raises ``check_image``'s error for
+    ``check_name`` after the pass (the result is then discarded).
 
     Raises:
         ShapeError: with ``check_name``, for values outside [0, 1].
@@ -93,7 +93,14 @@ def map_planes(fn: Callable[[np.ndarray, np.ndarray], None], x: torch.Tensor, cl
         if check_name is not None and src_units[i].size:
             extrema[i] = src_units[i].min(), src_units[i].max()
         fn(src_units[i], dst_units[i])
-        if clamp_unit:
+        if clamp_unit == "upper":
+            # A non-negative kernel on [0, 1] input cannot go below 0 (a sum of non-negative products), only
+            # above 1 by rounding: one cheap pass instead of a two-sided clip.
+            if dst_units[i].dtype == np.float32:
+                cv2.threshold(dst_units[i], 1.0, 1.0, cv2.THRESH_TRUNC, dst=dst_units[i])
+            else:
+                np.minimum(dst_units[i], 1.0, out=dst_units[i])
+        elif clamp_unit:
             np.clip(dst_units[i], 0.0, 1.0, out=dst_units[i])
 
     workers = max(1, min(torch.get_num_threads(), units))
@@ -146,7 +153,7 @@ def _correlate_valid(padded: np.ndarray, tiles: list[tuple[int, int, np.ndarray]
 
 
 def correlate_planes(x: torch.Tensor, kernel: torch.Tensor, border_type: str = "replicate",
-                     clamp_unit: bool = False, check_name: str | None = None) -> torch.Tensor:
+                     clamp_unit: bool | str = False, check_name: str | None = None) -> torch.Tensor:
     """Return the (B, C, H, W) batch ``x`` correlated with the odd-sized 2-D ``kernel`` (OpenCV, on the CPU).
 
     The result is the correlation under the border rule (``replicate`` or ``reflect``, mirror without repeating
@@ -154,6 +161,8 @@ def correlate_planes(x: torch.Tensor, kernel: torch.Tensor, border_type: str = "
     ``clamp_unit`` clips the result to [0, 1]; ``check_name`` checks the input range (:func:`map_planes`).
     """
     k = kernel.detach().to(device="cpu", dtype=x.dtype).numpy()
+    if clamp_unit and bool((k >= 0).all()):
+        clamp_unit = "upper"
     kh, kw = k.shape
     ry, rx = (kh - 1) // 2, (kw - 1) // 2
     border = BORDERS[border_type]
@@ -171,7 +180,7 @@ def correlate_planes(x: torch.Tensor, kernel: torch.Tensor, border_type: str = "
 
 
 def separable_planes(x: torch.Tensor, kernel_y: torch.Tensor, kernel_x: torch.Tensor, border_type: str = "replicate",
-                     clamp_unit: bool = False, check_name: str | None = None) -> torch.Tensor:
+                     clamp_unit: bool | str = False, check_name: str | None = None) -> torch.Tensor:
     """Return ``x`` correlated with ``kernel_y`` along H and ``kernel_x`` along W (OpenCV ``sepFilter2D``).
 
     The exact separable correlation under the border rule, up to float rounding; options as
@@ -179,6 +188,8 @@ def separable_planes(x: torch.Tensor, kernel_y: torch.Tensor, kernel_x: torch.Te
     """
     ky = kernel_y.detach().to(device="cpu", dtype=x.dtype).numpy()
     kx = kernel_x.detach().to(device="cpu", dtype=x.dtype).numpy()
+    if clamp_unit and bool((ky >= 0).all() and (kx >= 0).all()):
+        clamp_unit = "upper"
     border = BORDERS[border_type]
     return map_planes(lambda s, d: cv2.sepFilter2D(s, -1, kx, ky, dst=d, borderType=border), x, clamp_unit,
                       check_name)
