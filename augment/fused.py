@@ -13,14 +13,12 @@ keep their plain torch (or kornia) expression for autograd and other devices; :f
 
 from __future__ import annotations
 
-import functools
-import os
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 
 import torch
 
 from fcndepth.checks import check_image, check_shape, memory_order_view
+from fcndepth.device import thread_map
 
 #: Exponents for which ``torch.pow`` takes an exact fast path (a product or a square root).
 EXACT_POWERS = (0.5, 1.0, 2.0, 3.0)
@@ -92,14 +90,8 @@ def power_into(x: torch.Tensor, exponent: float | torch.Tensor, out: torch.Tenso
 
 
 def map_images(fn: Callable[[int], None], count: int) -> None:
-    """Call ``fn(i)`` for ``i`` in ``range(count)`` in a thread pool of one thread per CPU; re-raise any error.
+    """Call ``fn(i)`` for ``i`` in ``range(count)`` on the shared thread pool (:func:`fcndepth.device.thread_map`).
 
     For per-image work in libraries that release the GIL (OpenCV, Pillow's codecs, numpy's large loops).
     """
-    for _ in _image_pool().map(fn, range(count)):
-        pass
-
-
-@functools.lru_cache(maxsize=1)
-def _image_pool() -> ThreadPoolExecutor:
-    return ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1), thread_name_prefix="fcndepth-image")
+    thread_map(fn, count)

@@ -21,21 +21,19 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
 
 import cv2
 import numpy as np
 import torch
 
 from fcndepth.checks import check_shape
+from fcndepth.device import thread_map
 from fcndepth.errors import ShapeError
 
 #: Largest tile side: an 11 x 11 tile (121 taps) stays below OpenCV's DFT switch at an area of 130.
 TILE = 11
 BORDERS = {"replicate": cv2.BORDER_REPLICATE, "reflect": cv2.BORDER_REFLECT_101}
 
-_pool: ThreadPoolExecutor | None = None
-_pool_size = 0
 
 
 def check_layout(x: torch.Tensor, name: str = "image") -> None:
@@ -75,7 +73,6 @@ def map_planes(fn: Callable[[np.ndarray, np.ndarray], None], x: torch.Tensor, cl
     Raises:
         ShapeError: with ``check_name``, for values outside [0, 1].
     """
-    global _pool, _pool_size
     b, c, h, w = x.shape
     if c > 1 and x.is_contiguous(memory_format=torch.channels_last):
         src = x.detach()
@@ -103,15 +100,8 @@ def map_planes(fn: Callable[[np.ndarray, np.ndarray], None], x: torch.Tensor, cl
         elif clamp_unit:
             np.clip(dst_units[i], 0.0, 1.0, out=dst_units[i])
 
-    workers = max(1, min(torch.get_num_threads(), units))
     with _opencv_single_thread():
-        if workers == 1:
-            for i in range(units):
-                one(i)
-        else:
-            if _pool is None or _pool_size != workers:
-                _pool, _pool_size = ThreadPoolExecutor(workers, thread_name_prefix="planes"), workers
-            list(_pool.map(one, range(units)))
+        thread_map(one, units)
     if check_name is not None and units:
         lo, hi = float(extrema[:, 0].min()), float(extrema[:, 1].max())
         if not (lo >= 0.0 and hi <= 1.0) or np.isnan(extrema).any():

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import torch
 
@@ -112,3 +113,26 @@ def keep_freed_memory() -> bool:
         return False
     _malloc_tuned = ok
     return ok
+
+
+_pools: dict[int, Any] = {}
+
+
+def thread_map(fn: Callable[[int], None], count: int, workers: int | None = None) -> None:
+    """Call ``fn(i)`` for ``i`` in ``range(count)`` on a shared pool of ``workers`` threads; re-raise any error.
+
+    For per-image or per-plane work in libraries that release the GIL (OpenCV, libjpeg, numpy's large loops).
+    ``workers`` defaults to PyTorch's intra-op thread count, so a limit set with ``torch.set_num_threads``
+    (or :func:`torch_threads`) also bounds these threads; with one worker, or one item, the calls run inline.
+    """
+    n = max(1, min(int(workers if workers is not None else torch.get_num_threads()), count))
+    if n == 1:
+        for i in range(count):
+            fn(i)
+        return
+    if n not in _pools:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _pools[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix=f"fcndepth-{n}")
+    for _ in _pools[n].map(fn, range(count)):
+        pass

@@ -61,3 +61,34 @@ def test_run_task_applies_the_setting(setting, compose_cfg, monkeypatch) -> None
     cfg = compose_cfg(["task=aggregate", f"malloc_keep_freed={str(setting).lower()}"])
     assert run_task(cfg) == {"ran": True}
     assert calls == ([1] if setting else [])
+
+
+def test_thread_map_runs_every_item_and_reraises() -> None:
+    import threading
+
+    import torch
+
+    from fcndepth.device import thread_map, torch_threads
+
+    seen = [0] * 50
+    names = set()
+
+    def work(i: int) -> None:
+        seen[i] += i
+        names.add(threading.current_thread().name)
+
+    thread_map(work, 50, workers=3)
+    assert seen == list(range(50))
+    assert any(n.startswith("fcndepth-3") for n in names)
+    names.clear()
+    with torch_threads(1):
+        assert torch.get_num_threads() == 1
+        thread_map(work, 5)  # one PyTorch thread: inline, in the caller's thread
+    assert names == {threading.current_thread().name}
+
+    def fail(i: int) -> None:
+        if i == 7:
+            raise ValueError("item 7")
+
+    with pytest.raises(ValueError, match="item 7"):
+        thread_map(fail, 20, workers=2)

@@ -17,13 +17,13 @@ whatever the number of workers.
 from __future__ import annotations
 
 import threading
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import cv2
 import numpy as np
 import torch
 
+from fcndepth.device import thread_map
 from fcndepth.errors import ConfigError
 from fcndepth.flow.base import FlowBackend, to_gray_uint8
 
@@ -64,8 +64,6 @@ class DISFlow(FlowBackend):
         self.num_threads = None if num_threads is None else int(num_threads)
         self.pair_workers = None if pair_workers is None else int(pair_workers)
         self._local = threading.local()
-        self._pool: ThreadPoolExecutor | None = None
-        self._pool_size = 0
 
     def settings(self) -> dict[str, Any]:
         """Return the preset and OpenCV's version (threads do not change the result)."""
@@ -74,7 +72,7 @@ class DISFlow(FlowBackend):
     def __getstate__(self) -> dict[str, Any]:
         # OpenCV objects do not pickle (data-loader workers, checkpoints); rebuild lazily instead.
         state = dict(self.__dict__)
-        state.update(_local=None, _pool=None, _pool_size=0)
+        state["_local"] = None
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
@@ -88,10 +86,6 @@ class DISFlow(FlowBackend):
             dis = self._local.dis = cv2.DISOpticalFlow_create(PRESETS[self.preset])
         return dis
 
-    def _workers(self, pairs: int) -> int:
-        wanted = self.pair_workers if self.pair_workers is not None else torch.get_num_threads()
-        return max(1, min(int(wanted), pairs))
-
     def _compute(self, image_t: torch.Tensor, image_prev: torch.Tensor, batch: Any) -> torch.Tensor:
         if self.num_threads is not None and cv2.getNumThreads() != self.num_threads:
             cv2.setNumThreads(self.num_threads)
@@ -102,14 +96,5 @@ class DISFlow(FlowBackend):
         def pair(i: int) -> None:
             out[i] = self._instance().calc(gray_t[i], gray_prev[i], None)
 
-        workers = self._workers(b)
-        if workers == 1:
-            for i in range(b):
-                pair(i)
-        else:
-            if self._pool is None or self._pool_size != workers:
-                if self._pool is not None:
-                    self._pool.shutdown()
-                self._pool, self._pool_size = ThreadPoolExecutor(workers, thread_name_prefix="dis"), workers
-            list(self._pool.map(pair, range(b)))
+        thread_map(pair, b, self.pair_workers)
         return torch.from_numpy(out).permute(0, 3, 1, 2)
