@@ -184,6 +184,26 @@ def _gaussian(sigma: float):
     return lambda offset: torch.exp(-0.5 * (offset / sigma) ** 2)
 
 
+def _check_input(image: torch.Tensor) -> bool:
+    """Check ``image`` as ``check_image`` does; return whether the OpenCV plane engine will filter it.
+
+    The engine checks the value range plane by plane during its own pass, so for it only the layout is checked here.
+    """
+    fast = use_planes(image)
+    if fast:
+        check_layout(image, "image")
+    else:
+        check_image(image, "image")
+    return fast
+
+
+def _unchanged(image: torch.Tensor, fast: bool) -> torch.Tensor:
+    """Return a copy of an image the op leaves as it is, after the range check the engine would have made."""
+    if fast:
+        check_image(image, "image")
+    return image.clone()
+
+
 def motion_kernel(length_px: int, angle_deg: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
     """Return the (K, K) motion-blur kernel of kornia (a centred line of ``length_px`` at ``angle_deg``), K odd.
 
@@ -218,16 +238,9 @@ def motion_blur(
     Returns:
         (B, 3, H, W) blurred image.
     """
-    fast = use_planes(image)
-    # The OpenCV engine checks the value range plane by plane during its pass; the layout is checked here.
-    if fast:
-        check_layout(image, "image")
-    else:
-        check_image(image, "image")
+    fast = _check_input(image)
     if int(check_range(length_px, "length_px", 1.0)) == 1:
-        if fast:
-            check_image(image, "image")
-        return image.clone()
+        return _unchanged(image, fast)
     kernel = motion_kernel(length_px, angle_deg, image.dtype, image.device)
     if fast:
         return correlate_planes(image, kernel, border_type, clamp_unit=True, check_name="image")
@@ -268,15 +281,9 @@ def defocus_blur(
     Returns:
         (B, 3, H, W) blurred image.
     """
-    fast = use_planes(image)
-    if fast:
-        check_layout(image, "image")
-    else:
-        check_image(image, "image")
+    fast = _check_input(image)
     if check_range(radius_px, "radius_px", 0.0) == 0 and check_range(alias_sigma_px, "alias_sigma_px", 0.0) == 0:
-        if fast:
-            check_image(image, "image")
-        return image.clone()
+        return _unchanged(image, fast)
     check_border_type(border_type)
     kernel = disk_kernel(radius_px, alias_sigma_px, image.dtype, image.device)
     if fast:

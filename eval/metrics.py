@@ -118,11 +118,6 @@ def crop_mask(height: int, width: int, crop: str, device: torch.device | None = 
     return mask
 
 
-def _median(x: np.ndarray) -> float:
-    """Return numpy's median of a 1-D array (the mean of the two middle values for an even count)."""
-    return float(np.median(x))
-
-
 def _check_range(min_depth_m: float, max_depth_m: float) -> tuple[float, float]:
     lo, hi = float(min_depth_m), float(max_depth_m)
     if not 0.0 < lo < hi:
@@ -280,7 +275,7 @@ def error_sums(
         start += n
         p_i, g_i = p[seg], counted.gt[seg]
         if median_scaling:
-            scales[i] = _median(g_i) / _median(p_i)
+            scales[i] = np.median(g_i) / np.median(p_i)  # numpy's median, as monodepth2
             p_i = p_i * scales[i]
         p_i = np.clip(p_i, lo, hi)
         err = p_i - g_i
