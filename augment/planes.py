@@ -215,9 +215,10 @@ def disk_blur_planes(x: torch.Tensor, radius: float, smooth: torch.Tensor, borde
 
     Each disk row is two taps on running sums along the rows, then the separable smoothing follows; the
     composition is the smoothed-disk kernel because ``disk_kernel``'s array holds the full support of
-    ``disk ⊛ smooth``. The running sums are taken in float64 of the plane less 0.5 (small magnitudes); for a
-    float32 batch they are then rounded to float32 for OpenCV's vectorised filter (float64 filtering is
-    about 15 times slower), which keeps the result within 1e-5 of the exact blur (tests/augment/test_blur.py).
+    ``disk ⊛ smooth``. The running sums are taken in float64 of the plane less 0.5 (small magnitudes), from
+    OpenCV's integral image; for a float32 batch they are then rounded to float32 for OpenCV's vectorised
+    filter (float64 filtering is about 15 times slower), which keeps the result within 1e-5 of the exact blur
+    (tests/augment/test_blur.py).
     """
     border = BORDERS[border_type]
     h, w = x.shape[-2:]
@@ -241,17 +242,23 @@ def disk_blur_planes(x: torch.Tensor, radius: float, smooth: torch.Tensor, borde
         padded = cv2.copyMakeBorder(src, pad_y, pad_y, pad_x, pad_x, border)
         if padded.ndim < src.ndim:  # OpenCV drops a trailing axis of length 1
             padded = padded[..., None]
-        sums = np.zeros((padded.shape[0], padded.shape[1] + 1, *padded.shape[2:]), dtype=np.float64)
         padded -= 0.5
-        np.cumsum(padded, axis=1, dtype=np.float64, out=sums[:, 1:])
+        # Row running sums from OpenCV's float64 integral image (row y's sums are the difference of integral
+        # rows y + 1 and y; an exact float64 subtraction of sums below 1e6 before the rounding to ``dtype``).
+        # np.cumsum along the rows takes 1.6 ms a plane and barely runs in parallel; this takes 0.7 ms and does.
+        integral = cv2.integral(padded, sdepth=cv2.CV_64F)
+        if integral.ndim < padded.ndim:
+            integral = integral[..., None]
+        sums = np.empty((padded.shape[0], padded.shape[1] + 1, *padded.shape[2:]), dtype=dtype)
+        np.subtract(integral[1:], integral[:-1], out=sums, casting="same_kind")
         # the disk means (less 0.5) on the (h + 2 gr, w + 2 gr) region that the smoothing reads
         disk = np.empty((h + 2 * gr, w + 2 * gr, *src.shape[2:]), dtype=dtype)
-        _correlate_valid(sums.astype(dtype, copy=False), tiles, h + 2 * gr, w + 2 * gr, disk)
-        disk += 0.5
-        if gr:
+        _correlate_valid(sums, tiles, h + 2 * gr, w + 2 * gr, disk)
+        if gr:  # the smoothing sums to 1, so adding 0.5 after it (delta) restores the offset
             depth = cv2.CV_32F if dtype == np.float32 else cv2.CV_64F
-            dst[...] = cv2.sepFilter2D(disk, depth, g, g, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT)[:h, :w]
+            smoothed = cv2.sepFilter2D(disk, depth, g, g, anchor=(0, 0), delta=0.5, borderType=cv2.BORDER_CONSTANT)
+            dst[...] = smoothed[:h, :w].reshape(dst.shape)
         else:
-            dst[...] = disk
+            np.add(disk, 0.5, out=dst)
 
     return map_planes(run, x, clamp_unit=True, check_name=check_name)
