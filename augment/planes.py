@@ -4,7 +4,7 @@ On a CPU batch that needs no gradient, motion and defocus blur go through OpenCV
 convolution or the FFT. OpenCV's direct filter visits only a kernel's non-zero taps, so a motion-blur line of
 ``L`` pixels costs about ``2 L`` taps per pixel, not ``L^2``; but from a kernel area of 130 it switches to its
 DFT (several times slower for sparse kernels). Larger kernels are therefore cut into tiles of at most
-:data:`TILE` x :data:`TILE` taps: the plane is padded once by the kernel's radius, each tile with non-zero taps
+:data:`TILE_AREA` taps (:func:`kernel_tiles`): the plane is padded once by the kernel's radius, each tile
 is one direct ``filter2D`` on the shifted window of the padded plane that it reads, and the tiles' results are
 summed. This is the exact correlation (each output is the same sum of products, in another order).
 
@@ -30,8 +30,11 @@ from fcndepth.checks import check_shape
 from fcndepth.device import thread_map
 from fcndepth.errors import ShapeError
 
-#: Largest tile side: an 11 x 11 tile (121 taps) stays below OpenCV's DFT switch at an area of 130.
+#: Largest tile side of a kernel that OpenCV filters directly in one call: 11 x 11 (121 taps) stays below its DFT
+#: switch at an area of 130.
 TILE = 11
+#: Largest tile area of :func:`kernel_tiles` (taps), below OpenCV's DFT switch at 130.
+TILE_AREA = 126
 BORDERS = {"replicate": cv2.BORDER_REPLICATE, "reflect": cv2.BORDER_REFLECT_101}
 
 
@@ -112,34 +115,57 @@ def map_planes(fn: Callable[[np.ndarray, np.ndarray], None], x: torch.Tensor, cl
 
 
 def kernel_tiles(kernel: np.ndarray) -> list[tuple[int, int, np.ndarray]]:
-    """Return ``(row offset, column offset, tile)`` for each :data:`TILE`-sized tile of ``kernel`` with non-zeros."""
-    tiles = []
+    """Return ``(row offset, column offset, tile)`` covering ``kernel``'s non-zeros with few direct-filter tiles.
+
+    Every tile has an area of at most :data:`TILE_AREA` taps (below OpenCV's DFT switch) and is cropped to the
+    bounding box of its non-zeros. Each tile costs one pass over the plane, so among the grids of tiles of
+    ``th`` rows by ``TILE_AREA // th`` columns the one with the fewest non-empty tiles is taken (a 13 x 14
+    defocus kernel: two strips of rows, where 11 x 11 squares need four). Summing the tiles at their offsets
+    gives back ``kernel``.
+    """
     kh, kw = kernel.shape
-    for r in range(0, kh, TILE):
-        for c in range(0, kw, TILE):
-            tile = kernel[r:r + TILE, c:c + TILE]
-            if np.any(tile != 0):
-                tiles.append((r, c, np.ascontiguousarray(tile)))
-    return tiles
+    nonzero = kernel != 0
+    best: list[tuple[int, int, np.ndarray]] | None = None
+    for th in range(1, min(kh, TILE_AREA) + 1):
+        tw = min(kw, TILE_AREA // th)
+        tiles = []
+        for r in range(0, kh, th):
+            for c in range(0, kw, tw):
+                rows, cols = np.nonzero(nonzero[r:r + th, c:c + tw])
+                if rows.size:
+                    r0, c0 = r + int(rows.min()), c + int(cols.min())
+                    r1, c1 = r + int(rows.max()) + 1, c + int(cols.max()) + 1
+                    tiles.append((r0, c0, np.ascontiguousarray(kernel[r0:r1, c0:c1])))
+        if best is None or len(tiles) < len(best):
+            best = tiles
+    return best or []
 
 
 def _correlate_valid(padded: np.ndarray, tiles: list[tuple[int, int, np.ndarray]], h: int, w: int,
-                     dst: np.ndarray) -> None:
-    """Write into ``dst`` (h, w) the valid correlation of ``padded`` with the tiled kernel (``dst`` may alias)."""
-    first = True
+                     dst: np.ndarray | None = None) -> np.ndarray:
+    """Return the (h, w) valid correlation of ``padded`` with the tiled kernel, written into ``dst`` if given.
+
+    Without ``dst`` the result is a view into the first tile's output (no copy).
+    """
+    acc = None
     for r, c, tile in tiles:
         th, tw = tile.shape
         # With the anchor at the tile's corner, output (y, x) reads window rows y..y+th-1, columns x..x+tw-1:
         # every read the h x w outputs make lies inside the window, so OpenCV's border rule is never used.
         window = padded[r:r + h + th - 1, c:c + w + tw - 1]
         part = cv2.filter2D(window, -1, tile, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT)[:h, :w]
-        if first:
-            dst[...] = part
-            first = False
+        if part.ndim < window.ndim:  # OpenCV drops a trailing axis of length 1
+            part = part[..., None]
+        if acc is None:
+            acc = part
         else:
-            dst += part
-    if first:
-        dst[...] = 0
+            acc += part
+    if acc is None:
+        acc = np.zeros((h, w, *padded.shape[2:]), dtype=padded.dtype)
+    if dst is not None:
+        dst[...] = acc
+        return dst
+    return acc
 
 
 def correlate_planes(x: torch.Tensor, kernel: torch.Tensor, border_type: str = "replicate",
@@ -252,13 +278,16 @@ def disk_blur_planes(x: torch.Tensor, radius: float, smooth: torch.Tensor, borde
         sums = np.empty((padded.shape[0], padded.shape[1] + 1, *padded.shape[2:]), dtype=dtype)
         np.subtract(integral[1:], integral[:-1], out=sums, casting="same_kind")
         # the disk means (less 0.5) on the (h + 2 gr, w + 2 gr) region that the smoothing reads
-        disk = np.empty((h + 2 * gr, w + 2 * gr, *src.shape[2:]), dtype=dtype)
-        _correlate_valid(sums, tiles, h + 2 * gr, w + 2 * gr, disk)
+        disk = _correlate_valid(sums, tiles, h + 2 * gr, w + 2 * gr)
         if gr:  # the smoothing sums to 1, so adding 0.5 after it (delta) restores the offset
             depth = cv2.CV_32F if dtype == np.float32 else cv2.CV_64F
             smoothed = cv2.sepFilter2D(disk, depth, g, g, anchor=(0, 0), delta=0.5, borderType=cv2.BORDER_CONSTANT)
-            dst[...] = smoothed[:h, :w].reshape(dst.shape)
+            if smoothed.ndim < disk.ndim:
+                smoothed = smoothed[..., None]
+            # Rounding in the running sums can leave values a few 1e-8 outside [0, 1]: clip while copying out.
+            np.clip(smoothed[:h, :w], 0.0, 1.0, out=dst)
         else:
-            np.add(disk, 0.5, out=dst)
+            disk += 0.5
+            np.clip(disk, 0.0, 1.0, out=dst)
 
-    return map_planes(run, x, clamp_unit=True, check_name=check_name)
+    return map_planes(run, x, check_name=check_name)

@@ -9,8 +9,9 @@ batch_size: 8
 corruptions: null
 severities: [1, 2, 3, 4, 5]
 include_presets: true
-# Timed repetitions per case (the table reports the best and the median) after one warm-up call.
-repeats: 3
+# Timed repetitions per case (the table reports the best and the median) after one warm-up call; ours and the
+# reference alternate, so that both see the same machine state.
+repeats: 5
 # torch intra-op threads; null = torch's default (all cores).
 threads: null
 # Source frame: a path, or null = a KITTI frame from ../shared/data if present, else scikit-image's astronaut.

@@ -56,16 +56,25 @@ def load_frame(path: str | None, height: int, width: int) -> tuple[np.ndarray, s
     return np.ascontiguousarray(np.asarray(img)), source
 
 
-def _time(fn: Callable[[], Any], repeats: int, sync: Callable[[], None]) -> tuple[float, float]:
-    fn()
-    sync()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
+def _time_interleaved(fns: list[Callable[[], Any]], repeats: int, syncs: list[Callable[[], None]]
+                      ) -> list[tuple[float, float]]:
+    """Return (best, median) seconds of each of ``fns``, timed in turn within each repetition (after a warm-up).
+
+    Alternating the calls (ours, reference, ours, reference, ...) exposes both to the same machine state: on
+    a shared 2-core machine the speed of both drifts by up to 2x over a minute, which skews a ratio of two
+    timings taken one after the other.
+    """
+    for fn, sync in zip(fns, syncs):
         fn()
         sync()
-        times.append(time.perf_counter() - start)
-    return min(times), statistics.median(times)
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeats):
+        for fn, sync, out in zip(fns, syncs, times):
+            start = time.perf_counter()
+            fn()
+            sync()
+            out.append(time.perf_counter() - start)
+    return [(min(ts), statistics.median(ts)) for ts in times]
 
 
 def _cases(t: DictConfig) -> list[tuple[str, int | None]]:
@@ -111,7 +120,13 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         def ours(c=c, gen=gen, half=half) -> Any:
             return c(batch[:half], batch[half:], depth=depth, generator=gen)
 
-        best, median = _time(ours, int(t.repeats), sync)
+        fns, syncs = [ours], [sync]
+        if t.reference:
+            ref_name, ref = reference_for(c, depth_np, field, int(t.seed))
+            fns.append(lambda ref=ref: [ref(f) for f in frames])
+            syncs.append(lambda: None)
+        timings = _time_interleaved(fns, int(t.repeats), syncs)
+        best, median = timings[0]
         params = severity_params(name, severity) if severity is not None else {
             k: v for k, v in corruption_spec(name).items() if not k.startswith("_")}
         row: dict[str, Any] = {
@@ -120,8 +135,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "ours_ms": 1000 * best, "ours_median_ms": 1000 * median, "ours_images_per_s": n / best,
         }
         if t.reference:
-            ref_name, ref = reference_for(c, depth_np, field, int(t.seed))
-            ref_best, ref_median = _time(lambda ref=ref: [ref(f) for f in frames], int(t.repeats), lambda: None)
+            ref_best, ref_median = timings[1]
             row.update({"reference": ref_name, "reference_ms": 1000 * ref_best,
                         "reference_median_ms": 1000 * ref_median, "reference_images_per_s": n / ref_best,
                         "speedup": ref_best / best})
@@ -129,7 +143,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     caption = (
         f"Corruption speed at {h}x{w}, {n} images per call ({n // 2} pairs) on {device} "
         f"({torch.get_num_threads()} torch threads) vs a per-image CPU reference on the same frames ({source}); "
-        f"best and median of {t.repeats} calls after a warm-up; speedup = reference best / ours best. "
+        f"best and median of {t.repeats} calls after a warm-up, ours and the reference alternating; "
+        "speedup = reference best / ours best. "
         "Noisy where the machine is shared."
     )
     out = output_dir(cfg)

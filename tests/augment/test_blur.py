@@ -202,15 +202,31 @@ class TestOpenCVPlanes:
         assert slow.requires_grad
         assert torch.allclose(fast, slow.detach(), atol=2e-6)
 
-    def test_tiles_cover_every_tap(self):
-        from fcndepth.augment.planes import TILE, kernel_tiles
+    @pytest.mark.parametrize("kernel", ["motion", "disk"])
+    def test_tiles_cover_every_tap(self, kernel):
+        from fcndepth.augment.planes import TILE_AREA, kernel_tiles
 
-        k = motion_kernel(31, 12.0, torch.float64, torch.device("cpu")).numpy()
+        if kernel == "motion":
+            k = motion_kernel(31, 12.0, torch.float64, torch.device("cpu")).numpy()
+        else:
+            k = disk_kernel(10.0, 0.5, torch.float64, torch.device("cpu")).numpy()
         rebuilt = np.zeros_like(k)
         for r, c, tile in kernel_tiles(k):
-            assert tile.shape[0] <= TILE and tile.shape[1] <= TILE
+            assert tile.size <= TILE_AREA
+            assert np.any(tile[0] != 0) and np.any(tile[-1] != 0)  # cropped to its non-zeros
+            assert np.any(tile[:, 0] != 0) and np.any(tile[:, -1] != 0)
             rebuilt[r:r + tile.shape[0], c:c + tile.shape[1]] += tile
         assert np.array_equal(rebuilt, k)
+
+    def test_tiles_are_few(self):
+        from fcndepth.augment.planes import kernel_tiles
+
+        # A dense 13 x 14 block: two strips of 9 rows x 14 columns (126 taps each); 11 x 11 squares need four.
+        assert len(kernel_tiles(np.ones((13, 14)))) == 2
+        # A single tap anywhere: one 1 x 1 tile at that offset.
+        k = np.zeros((21, 22))
+        k[17, 3] = 2.0
+        assert [(r, c, t.tolist()) for r, c, t in kernel_tiles(k)] == [(17, 3, [[2.0]])]
 
     @pytest.mark.parametrize(("op", "args"), [(motion_blur, (9, 30.0)), (motion_blur, (21, 10.0)),
                                               (defocus_blur, (3.0, 0.1)), (defocus_blur, (8.0, 0.5)),
