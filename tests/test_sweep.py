@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from fcndepth.errors import ConfigError
 from fcndepth.eval.metrics import METRIC_NAMES, DepthEvaluator
 from fcndepth.eval.sweep import Condition, SweptModel, parse_conditions, result_rows, run_sweep
 from fcndepth.evaluation import evaluate_model, make_loader
@@ -409,6 +410,12 @@ def test_bench_sweep_runs_and_workflows_agree(tiny):
     assert clean["condition"] == "clean" and clean["delta1_sweep"] == clean["delta1_kittic"]
     for row in result["agreement"][1:]:
         assert row["delta1_sweep"] == pytest.approx(row["delta1_kittic"], abs=0.02)
+
+
+def test_bench_sweep_needs_a_run(tiny):
+    compose, ckpt, _ = tiny
+    with pytest.raises(ConfigError, match=r"task.repeats: expected an integer >= 1, got 0"):
+        _run(compose([f"ckpt={ckpt}", "task=bench_sweep", "task.repeats=0"], experiment=None, base=TINY[:-1]))
 
 
 def test_models_need_distinct_names():

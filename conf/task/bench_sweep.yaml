@@ -8,6 +8,8 @@ max_frames: 16
 batch_size: 8
 # One untimed batch through every condition first (first-call costs are paid by neither workflow).
 warmup: true
+# Timed runs of each workflow, alternating (sweep, KITTI-C, sweep, ...); the table reports the fastest of each.
+repeats: 2
 # auto | fp32 | bf16 (both workflows run at this precision)
 precision: auto
 # Conditions with a per-image reference (Gaussian blur, darkening, gamma, contrast); the clean frames come first.

@@ -137,6 +137,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     from fcndepth.flow.base import check_source_for
 
     t = cfg.task
+    repeats = int(t.get("repeats", 1))
+    if repeats < 1:
+        raise ConfigError(f"task.repeats: expected an integer >= 1, got {t.repeats}")
     conditions, _ = parse_conditions(t.corruptions)
     for c in conditions:
         if c.corruption is not None:
@@ -161,16 +164,21 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         first = make_loader(Subset(dataset, range(min(int(t.batch_size), n))), int(t.batch_size), 0)
         run_sweep([swept], conditions, first, lambda: instantiate(cfg.metrics), flow_backend, device, int(cfg.seed),
                   precision, progress=False)
-    outcome = run_sweep([swept], conditions, loader, lambda: instantiate(cfg.metrics), flow_backend, device,
-                        int(cfg.seed), precision, progress=False)
-    sweep_s = outcome.seconds
-
     def evaluate(ds: Dataset) -> dict[str, float]:
         return evaluate_model(swept.model, make_loader(ds, int(t.batch_size), 0), instantiate(cfg.metrics),
                               flow_backend, swept.flow_norm, device, precision, progress=False)
 
-    with tempfile.TemporaryDirectory(prefix="kittic_", dir=output_dir(cfg)) as tmp:
-        kittic = kittic_workflow(dataset, conditions, Path(tmp), evaluate)
+    # The workflows alternate (sweep, KITTI-C, sweep, ...) and each reports its fastest run: on a shared machine
+    # the speed drifts over a minute, which would skew the ratio of two timings taken one after the other.
+    sweep_runs, kittic_runs = [], []
+    for _ in range(repeats):
+        outcome = run_sweep([swept], conditions, loader, lambda: instantiate(cfg.metrics), flow_backend, device,
+                            int(cfg.seed), precision, progress=False)
+        sweep_runs.append(outcome.seconds)
+        with tempfile.TemporaryDirectory(prefix="kittic_", dir=output_dir(cfg)) as tmp:
+            kittic_runs.append(kittic_workflow(dataset, conditions, Path(tmp), evaluate))
+    sweep_s = min(sweep_runs)
+    kittic = min(kittic_runs, key=lambda k: k["write_seconds"] + k["eval_seconds"])
     kittic_s = kittic["write_seconds"] + kittic["eval_seconds"]
     evaluations = n * n_cond
     rows = [
@@ -189,8 +197,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                           "abs_rel_sweep": ours["abs_rel"], "abs_rel_kittic": theirs["abs_rel"]})
     caption = (f"{swept.name} on {source.describe()}, split {t.split!r}, {n} frames × {n_cond} conditions (clean "
                f"included), batch {t.batch_size}, flow {flow_backend} recomputed from the corrupted frames, "
-               f"{precision} on {device}, {torch.get_num_threads()} torch threads. Timings exclude model loading "
-               "and data preparation.")
+               f"{precision} on {device}, {torch.get_num_threads()} torch threads; fastest of {repeats} runs of each, "
+               "the workflows alternating. Timings exclude model loading and data preparation.")
     out = output_dir(cfg)
     write_tables(out / "bench_sweep", rows, caption=caption)
     write_tables(out / "bench_sweep_agreement", agreement, caption="δ1 / AbsRel of both workflows. " + caption)
