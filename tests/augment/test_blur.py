@@ -153,7 +153,8 @@ class TestDefocusBlur:
         disk = (xx**2 + yy**2 <= 16).astype(float)
         assert np.allclose(k, disk / disk.sum())
 
-    @pytest.mark.parametrize(("radius", "alias"), [(3.0, 0.1), (6.0, 0.5), (10.0, 0.5), (2.5, 1.0), (4.0, 0.0)])
+    @pytest.mark.parametrize(("radius", "alias"), [(3.0, 0.1), (6.0, 0.5), (10.0, 0.5), (2.5, 1.0), (4.0, 0.0),
+                                                   (8.0, 0.0)])
     def test_matches_scipy_correlate(self, images, radius, alias):
         kernel = disk_kernel(radius, alias, torch.float64, torch.device("cpu")).numpy()
         out = to_numpy(defocus_blur(images, radius, alias))
@@ -177,7 +178,7 @@ class TestOpenCVPlanes:
     @pytest.mark.parametrize("border", ["replicate", "reflect"])
     @pytest.mark.parametrize(("op", "args"), [(motion_blur, (7, 20.0)), (motion_blur, (25, -33.0)),
                                               (defocus_blur, (3.0, 0.1)), (defocus_blur, (7.5, 0.5)),
-                                              (gaussian_blur, (2.5,))])
+                                              (defocus_blur, (6.0, 0.0)), (gaussian_blur, (2.5,))])
     def test_float64_equals_scipy(self, images, border, op, args, layout):
         x = images.double().contiguous(memory_format=layout)
         if op is gaussian_blur:
