@@ -36,3 +36,14 @@ def test_augment_group_composes_and_instantiates(compose_cfg, images):
         assert isinstance(aug, PairAugment)
         out_t, _ = aug(images, images, depth=None, generator=torch.Generator().manual_seed(0))
         assert out_t.shape == images.shape
+
+
+def test_timings_alternate_between_ours_and_the_reference():
+    from fcndepth.tasks.bench_corruptions import _time_interleaved
+
+    calls, synced = [], []
+    fns = [lambda: calls.append("ours"), lambda: calls.append("reference")]
+    timings = _time_interleaved(fns, 3, [lambda: synced.append("ours"), lambda: synced.append("reference")])
+    # one warm-up call each, then ours, reference, ours, ... each followed by its own sync
+    assert calls == ["ours", "reference"] * 4 and synced == calls
+    assert len(timings) == 2 and all(0 <= best <= median for best, median in timings)
