@@ -6,6 +6,7 @@ import math
 
 import torch
 
+from fcndepth.device import thread_map
 from fcndepth.errors import ConfigError
 
 
@@ -86,7 +87,31 @@ def randn(shape: tuple[int, ...], like: torch.Tensor, generator: torch.Generator
     return torch.randn(shape, generator=generator, device=dev, dtype=like.dtype).to(like.device)
 
 
+#: Values per independently seeded chunk of :func:`poisson` draws on the CPU.
+POISSON_CHUNK = 1 << 17
+
+
 def poisson(rate: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
-    """Return Poisson draws with mean ``rate`` from ``generator`` (drawn on its device, returned on ``rate``'s)."""
+    """Return Poisson draws with mean ``rate`` from ``generator`` (drawn on its device, returned on ``rate``'s).
+
+    On the CPU, ``torch.poisson`` draws one value at a time on one thread (about 50 ns each: 250 ms for four
+    375x1242 frames). There the flattened rates are cut into chunks of :data:`POISSON_CHUNK` values, each drawn
+    from its own generator seeded by a draw from ``generator``, and the chunks run in the shared thread pool
+    (:func:`fcndepth.device.thread_map`; 140 ms for the same frames on 2 cores). The chunks and their seeds do not
+    depend on the number of threads, so a seed gives the same draws everywhere.
+    """
     dev = _gen_device(generator, rate)
-    return torch.poisson(rate.detach().to(dev), generator=generator).to(device=rate.device, dtype=rate.dtype)
+    lam = rate.detach().to(dev)
+    if dev.type != "cpu" or lam.numel() <= POISSON_CHUNK:
+        return torch.poisson(lam, generator=generator).to(device=rate.device, dtype=rate.dtype)
+    flat = lam.contiguous().view(-1)
+    out = torch.empty_like(flat)
+    n_chunks = -(-flat.numel() // POISSON_CHUNK)
+    seeds = torch.randint(0, 2**62, (n_chunks,), generator=generator).tolist()
+
+    def draw(i: int) -> None:
+        part = slice(i * POISSON_CHUNK, (i + 1) * POISSON_CHUNK)
+        out[part] = torch.poisson(flat[part], generator=torch.Generator().manual_seed(seeds[i]))
+
+    thread_map(draw, n_chunks)
+    return out.view(lam.shape).to(device=rate.device, dtype=rate.dtype)

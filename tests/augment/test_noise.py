@@ -64,3 +64,34 @@ def test_exceptions(images):
         gaussian_noise(images, -0.1)
     with pytest.raises(ConfigError, match=r"photons: expected a value in \[1e-06, inf\], got 0"):
         shot_noise(images, 0)
+
+
+def test_chunked_poisson_draws_do_not_depend_on_the_thread_count():
+    from fcndepth.augment.params import POISSON_CHUNK, poisson
+
+    rate = torch.rand(3 * POISSON_CHUNK + 17) * 40
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        one = poisson(rate, _gen(5))
+        torch.set_num_threads(2)
+        two = poisson(rate, _gen(5))
+    finally:
+        torch.set_num_threads(threads)
+    assert torch.equal(one, two)
+    assert not torch.equal(one, poisson(rate, _gen(6)))
+
+
+def test_chunked_poisson_chunks_are_independent_draws():
+    from fcndepth.augment.params import POISSON_CHUNK, poisson
+
+    counts = poisson(torch.full((4 * POISSON_CHUNK,), 5.0), _gen(2)).view(4, POISSON_CHUNK)
+    # Each chunk has its own stream: no two chunks repeat each other, and together they are Poisson(5).
+    for i in range(4):
+        for j in range(i + 1, 4):
+            assert not torch.equal(counts[i], counts[j])
+    assert torch.equal(counts, counts.round()) and bool((counts >= 0).all())
+    assert float(counts.mean()) == pytest.approx(5.0, rel=0.005)
+    assert float(counts.var()) == pytest.approx(5.0, rel=0.01)
+    # Neighbouring chunks are uncorrelated.
+    assert abs(float(torch.corrcoef(counts)[0, 1])) < 0.01
