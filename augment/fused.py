@@ -2,9 +2,9 @@
 
 A (4, 3, 375, 1242) float32 batch is 22 MB. Written as a chain of torch expressions, a pointwise op allocates a
 fresh image-sized temporary per step (page faults on first touch); the fast paths allocate the output once and
-run every later step in place on it, in the batch's own memory layout, image by image (:func:`map_checked`):
-each image's [0, 1] check runs just before its steps, so the image (5.6 MB) is read from cache by the op. Why
-not smaller, cache-sized chunks: under
+run every later step in place on it, in the batch's own memory layout, image by image (:func:`map_checked`,
+the images spread over the shared thread pool): each image's [0, 1] check runs just before its steps, so the
+image (5.6 MB) is read from cache by the op. Why not smaller, cache-sized chunks: under
 ``OMP_WAIT_POLICY=PASSIVE`` every torch call cost about 40 us of thread wake-up on the 2-core machine whatever
 its size, so a chunk loop (48 chunks of 128 K values per batch, 6 steps each) took 15-37 ms against 10 ms for
 the same steps on the whole batch. Per-image work in OpenCV runs in a thread pool (:func:`map_images`). The ops
@@ -19,6 +19,9 @@ import torch
 
 from fcndepth.checks import check_image, check_shape, memory_order_view
 from fcndepth.device import thread_map
+
+#: Float dtypes that numpy can view (the per-image range check then runs in numpy, in the thread pool).
+NUMPY_FLOATS = (torch.float16, torch.float32, torch.float64)
 
 #: Exponents for which ``torch.pow`` takes an exact fast path (a product or a square root).
 EXACT_POWERS = (0.5, 1.0, 2.0, 3.0)
@@ -50,7 +53,8 @@ def map_checked(image: torch.Tensor, step: ImageStep, name: str = "image", layou
 
     One image (5.6 MB of float32 at 375x1242) stays in cache between the check and the op's first read of it,
     where checking the whole batch first reads it from memory twice: a check and a copy took 16 ms per pair
-    this way against 31 ms.
+    this way against 31 ms. For float16/32/64 the images run in the shared thread pool
+    (:func:`fcndepth.device.thread_map`), so ``step`` must only touch image ``i`` of ``out``.
 
     Args:
         image: (B, 3, H, W) float image batch.
@@ -66,12 +70,26 @@ def map_checked(image: torch.Tensor, step: ImageStep, name: str = "image", layou
         check_image(image, name)  # the dtype error
     x = image.detach()
     out = torch.empty_like(x) if layout == "keep" else torch.empty_like(x, memory_format=torch.contiguous_format)
-    in_range = True
-    for i in range(x.shape[0]):
-        lo, hi = torch.aminmax(memory_order_view(x[i]))
-        in_range = in_range and lo.item() >= 0.0 and hi.item() <= 1.0
-        step(x[i], out[i], i, hi)
-    if not in_range:
+    b = x.shape[0]
+    in_range = [True] * b
+    if x.dtype in NUMPY_FLOATS:
+        # Images in the shared pool: numpy's min and max over each image's memory-order view, then its step
+        # (torch releases the GIL). 8 frames at 375x1242: a check and a copy in 6.0-6.8 ms against 10.3-10.4
+        # for the same calls image after image on the caller's thread, darkening and contrast 15-35 % faster.
+        views = [memory_order_view(x[i]).numpy() for i in range(b)]
+
+        def one(i: int) -> None:
+            lo, hi = views[i].min(), views[i].max()
+            in_range[i] = bool(lo >= 0.0 and hi <= 1.0)  # NaN fails
+            step(x[i], out[i], i, torch.tensor(hi, dtype=x.dtype))
+
+        thread_map(one, b)
+    else:
+        for i in range(b):
+            lo, hi = torch.aminmax(memory_order_view(x[i]))
+            in_range[i] = lo.item() >= 0.0 and hi.item() <= 1.0
+            step(x[i], out[i], i, hi)
+    if not all(in_range):
         check_image(image, name)  # raises with the range of the whole batch
     return out
 
