@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import contextlib
+import functools
+import threading
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -116,6 +118,15 @@ def keep_freed_memory() -> bool:
 
 
 _pools: dict[int, Any] = {}
+_in_pool = threading.local()
+
+
+def _pool_call(fn: Callable[[int], None], i: int) -> None:
+    _in_pool.active = True
+    try:
+        fn(i)
+    finally:
+        _in_pool.active = False
 
 
 def thread_map(fn: Callable[[int], None], count: int, workers: int | None = None) -> None:
@@ -124,9 +135,11 @@ def thread_map(fn: Callable[[int], None], count: int, workers: int | None = None
     For per-image or per-plane work in libraries that release the GIL (OpenCV, libjpeg, numpy's large loops).
     ``workers`` defaults to PyTorch's intra-op thread count, so a limit set with ``torch.set_num_threads``
     (or :func:`torch_threads`) also bounds these threads; with one worker, or one item, the calls run inline.
+    So do calls made from inside an item on a pool (an op that threads its images calling one that threads its
+    chunks): waiting there on the same pool could deadlock it.
     """
     n = max(1, min(int(workers if workers is not None else torch.get_num_threads()), count))
-    if n == 1:
+    if n == 1 or getattr(_in_pool, "active", False):
         for i in range(count):
             fn(i)
         return
@@ -134,5 +147,5 @@ def thread_map(fn: Callable[[int], None], count: int, workers: int | None = None
         from concurrent.futures import ThreadPoolExecutor
 
         _pools[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix=f"fcndepth-{n}")
-    for _ in _pools[n].map(fn, range(count)):
+    for _ in _pools[n].map(functools.partial(_pool_call, fn), range(count)):
         pass

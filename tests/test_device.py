@@ -92,3 +92,24 @@ def test_thread_map_runs_every_item_and_reraises() -> None:
 
     with pytest.raises(ValueError, match="item 7"):
         thread_map(fail, 20, workers=2)
+
+
+def test_thread_map_inside_a_pool_item_runs_inline() -> None:
+    import threading
+
+    from fcndepth.device import thread_map
+
+    inner: dict[int, set[str]] = {}
+
+    def outer(i: int) -> None:
+        names: set[str] = set()
+        # Two workers each waiting on the same 2-thread pool would deadlock; nested calls run in the item's thread.
+        thread_map(lambda j: names.add(threading.current_thread().name), 8, workers=2)
+        inner[i] = names | {threading.current_thread().name}
+
+    done = threading.Event()
+    runner = threading.Thread(target=lambda: (thread_map(outer, 4, workers=2), done.set()), daemon=True)
+    runner.start()
+    assert done.wait(timeout=30), "nested thread_map deadlocked"
+    assert sorted(inner) == [0, 1, 2, 3]
+    assert all(len(names) == 1 and next(iter(names)).startswith("fcndepth-2") for names in inner.values())
