@@ -29,7 +29,7 @@ from torch import nn
 
 from fcndepth.models.fcn import positive_ints
 from fcndepth.models.inputs import input_channels
-from fcndepth.models.layers import LogDepthHead, check_depth_range, check_model_input, checks_enabled
+from fcndepth.models.layers import LogDepthHead, ReLU, check_depth_range, check_model_input, checks_enabled
 
 ENCODER_STRIDES = (2, 2, 2, 1, 2)
 DOWNSAMPLE = 16
@@ -42,12 +42,12 @@ def conv3x3(in_channels: int, out_channels: int, stride: int = 1, separable: boo
     if separable:
         layers: list[nn.Module] = [
             nn.Conv2d(in_channels, in_channels, 3, stride=stride, padding=1, groups=in_channels),
-            nn.ReLU(inplace=True),
+            ReLU(inplace=True),
             nn.Conv2d(in_channels, out_channels, 1),
         ]
     else:
         layers = [nn.Conv2d(in_channels, out_channels, 3, stride=stride, padding=1)]
-    return nn.Sequential(*layers, nn.ReLU(inplace=True))
+    return nn.Sequential(*layers, ReLU(inplace=True))
 
 
 def subpixel_up(in_channels: int, out_channels: int, factor: int = 2) -> nn.Sequential:
@@ -55,7 +55,7 @@ def subpixel_up(in_channels: int, out_channels: int, factor: int = 2) -> nn.Sequ
     return nn.Sequential(
         nn.Conv2d(in_channels, factor * factor * out_channels, 1),
         nn.PixelShuffle(factor),
-        nn.ReLU(inplace=True),
+        ReLU(inplace=True),
     )
 
 

@@ -24,6 +24,7 @@ from fcndepth.errors import ConfigError
 from fcndepth.models.inputs import input_channels
 from fcndepth.models.layers import (
     LogDepthHead,
+    ReLU,
     check_depth_range,
     check_model_input,
     checks_enabled,
@@ -89,8 +90,8 @@ class DepthFCN(nn.Module):
         )
         d1, d2 = self.decoder_widths
         extra3, extra2 = (self.widths[2], self.widths[1]) if self.skip else (0, 0)
-        self.up1 = nn.Sequential(upconv(self.widths[4], d1, 2), nn.ReLU(inplace=True))
-        self.up2 = nn.Sequential(upconv(d1 + extra3, d2, 2), nn.ReLU(inplace=True))
+        self.up1 = nn.Sequential(upconv(self.widths[4], d1, 2), ReLU(inplace=True))
+        self.up2 = nn.Sequential(upconv(d1 + extra3, d2, 2), ReLU(inplace=True))
         self.up3 = upconv(d2 + extra2, 1, 4)
         self.head = LogDepthHead(self.min_depth_m, self.max_depth_m)
         # Zero bias and small weights in the last layer: the untrained net predicts about the geometric

@@ -23,11 +23,41 @@ from fcndepth.checks import check_shape
 from fcndepth.errors import ConfigError, ShapeError
 
 
+class ReLU(nn.ReLU):
+    """``nn.ReLU`` (in place by default) with a faster path for bfloat16 inference on the CPU.
+
+    A bfloat16 value is negative exactly when its sign bit is set, that is when its 16 bits read as an int16 are
+    negative, so clamping those int16 at 0 is ReLU: 2.8 ms against 18 ms for torch's bfloat16 ``relu_`` on 24 M
+    values (a 56 x 32 x 64 x 208 activation of the sweep) on this project's 2-core CPU, where the bfloat16 ReLUs
+    took 0.8 of a model's 2.7 ms a frame. It is taken on a CPU bfloat16 tensor that records no gradient, outside
+    tracing and export; the results are torch's, except that -0.0 becomes +0.0 and a NaN with its sign bit set
+    becomes 0 (tests/models/test_layers.py). Every other case is ``nn.ReLU``'s.
+    """
+
+    def __init__(self, inplace: bool = True) -> None:
+        super().__init__(inplace=inplace)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if torch.jit.is_scripting():
+            return torch.nn.functional.relu(x, inplace=self.inplace)
+        return self._eager(x)
+
+    @torch.jit.unused
+    def _eager(self, x: torch.Tensor) -> torch.Tensor:
+        if (x.dtype == torch.bfloat16 and x.device.type == "cpu"
+                and not (torch.is_grad_enabled() and x.requires_grad)
+                and not torch.jit.is_tracing() and not torch.onnx.is_in_onnx_export()):
+            out = x if self.inplace else x.clone()
+            out.view(torch.int16).clamp_min_(0)
+            return out
+        return torch.nn.functional.relu(x, inplace=self.inplace)
+
+
 def conv3x3_relu(in_channels: int, out_channels: int, stride: int) -> nn.Sequential:
     """Return a 3×3 convolution (padding 1, the given stride) followed by ReLU."""
     return nn.Sequential(
         nn.Conv2d(in_channels, out_channels, kernel_size=3, stride=stride, padding=1),
-        nn.ReLU(inplace=True),
+        ReLU(inplace=True),
     )
 
 
