@@ -58,6 +58,33 @@ def to_device(batch: Mapping[str, Any], device: torch.device) -> dict[str, Any]:
     return {k: v.to(device, non_blocking=True) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
 
 
+def evaluation_fields(flow_backend: Any) -> frozenset[str]:
+    """Return the optional item parts an evaluation reads: the frames, and the exact flow where ``flow=gt``."""
+    return frozenset({"frames", "flow"} if getattr(flow_backend, "needs_batch", False) else {"frames"})
+
+
+class LoadOnly(Dataset):
+    """``dataset`` whose items carry only ``fields`` of their optional parts (``VirtualCityDataset.load``).
+
+    It reaches through ``Subset`` wrappers to a dataset with ``load(index, fields)``; the items of any other
+    dataset come whole. An evaluation reads neither the class map nor, with computed flow, the exact flow,
+    whose PNG decoding was about a third of a virtual-city item's 9.2 ms at 128x416.
+    """
+
+    def __init__(self, dataset: Dataset, fields: frozenset[str]) -> None:
+        self.dataset, self.fields = dataset, frozenset(fields)
+
+    def __len__(self) -> int:
+        return len(self.dataset)  # type: ignore[arg-type]
+
+    def __getitem__(self, index: int) -> Any:
+        base, i = self.dataset, index
+        while isinstance(base, Subset):
+            base, i = base.dataset, base.indices[i]
+        load = getattr(base, "load", None)
+        return load(i, self.fields) if callable(load) else self.dataset[index]
+
+
 def make_loader(dataset: Dataset, batch_size: int, num_workers: int = 0) -> DataLoader:
     """Return a loader that visits ``dataset`` once, in order (for evaluation; the trainer has its own)."""
     if len(dataset) == 0:

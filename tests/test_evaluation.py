@@ -134,3 +134,31 @@ class TestReferences:
 
     def test_median_depth_without_training_split_is_skipped(self):
         assert reference_models(self.CFG, ["median_depth"], None, torch.device("cpu")) == {}
+
+
+def test_load_only_reaches_through_subsets_and_leaves_other_datasets_whole():
+    from torch.utils.data import Subset
+
+    from fcndepth.evaluation import LoadOnly, evaluation_fields
+    from fcndepth.flow.dis import DISFlow
+    from fcndepth.flow.gt import GroundTruthFlow
+
+    class Loadable(torch.utils.data.Dataset):
+        def __len__(self):
+            return 4
+
+        def __getitem__(self, i):
+            return self.load(i, frozenset({"frames", "flow", "class"}))
+
+        def load(self, i, fields):
+            return {"index": i, "fields": fields}
+
+    fields = evaluation_fields(DISFlow())
+    assert fields == frozenset({"frames"})
+    assert evaluation_fields(GroundTruthFlow()) == frozenset({"frames", "flow"})
+    assert evaluation_fields(None) == frozenset({"frames"})
+    nested = LoadOnly(Subset(Subset(Loadable(), [3, 1, 2]), [2, 0]), fields)
+    assert len(nested) == 2
+    assert nested[0] == {"index": 2, "fields": fields} and nested[1] == {"index": 3, "fields": fields}
+    plain = LoadOnly(Subset([{"a": 1}, {"a": 2}], [1]), fields)
+    assert plain[0] == {"a": 2}

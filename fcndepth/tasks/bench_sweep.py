@@ -86,7 +86,11 @@ def _uint8(image: torch.Tensor) -> np.ndarray:
 
 
 class CorruptedFolder(Dataset):
-    """A corruption's folder of PNG frames (``<index>_t.png``, ``<index>_prev.png``) with the dataset's ground truth."""
+    """A corruption's folder of PNG frames (``<index>_t.png``, ``<index>_prev.png``) with the dataset's ground truth.
+
+    ``base`` should yield the ground truth without the frames (``LoadOnly``), as a KITTI-C evaluation reads the
+    corrupted PNGs and the labels, not the clean frames.
+    """
 
     def __init__(self, base: Dataset, folder: Path) -> None:
         self.base, self.folder = base, folder
@@ -101,10 +105,14 @@ class CorruptedFolder(Dataset):
         return item
 
 
-def kittic_workflow(dataset: Dataset, conditions: list[Condition], workdir: Path, evaluate: Callable[[Dataset], Any]
-                    ) -> dict[str, Any]:
-    """Return the timings and metrics of the KITTI-C workflow: write corrupted PNGs, then evaluate each folder."""
+def kittic_workflow(dataset: Dataset, conditions: list[Condition], workdir: Path, evaluate: Callable[[Dataset], Any],
+                    ground_truth: Dataset | None = None) -> dict[str, Any]:
+    """Return the timings and metrics of the KITTI-C workflow: write corrupted PNGs, then evaluate each folder.
+
+    ``ground_truth`` yields the items without their frames for the corrupted folders (default: ``dataset``).
+    """
     ops = {c.label: reference_op(c) for c in conditions if c.corruption is not None}
+    gt = dataset if ground_truth is None else ground_truth
     clean = []
     for i in range(len(dataset)):
         item = dataset[i]
@@ -120,7 +128,7 @@ def kittic_workflow(dataset: Dataset, conditions: list[Condition], workdir: Path
     tic = time.perf_counter()
     metrics = {}
     for c in conditions:
-        ds = dataset if c.corruption is None else CorruptedFolder(dataset, workdir / c.label.replace(" ", "_")
+        ds = dataset if c.corruption is None else CorruptedFolder(gt, workdir / c.label.replace(" ", "_")
                                                                   .replace("=", ""))
         metrics[c.label] = evaluate(ds)
     eval_s = time.perf_counter() - tic
@@ -133,7 +141,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     Raises:
         ConfigError: for a corruption without a per-image reference, or the sweep task's errors.
     """
-    from fcndepth.evaluation import evaluate_model, make_loader
+    from fcndepth.evaluation import LoadOnly, evaluate_model, evaluation_fields, make_loader
     from fcndepth.flow.base import check_source_for
 
     t = cfg.task
@@ -157,6 +165,11 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     print(f"bench_sweep: {swept.name} ({ckpt}), {n} frames × {n_cond} conditions, flow {flow_backend}, "
           f"{precision} on {device}, {torch.get_num_threads()} torch threads")
 
+    # Both workflows read only what an evaluation needs: the sweep and the clean folder the frames (and the exact
+    # flow for flow=gt), the corrupted folders the ground truth beside their own PNGs.
+    fields = evaluation_fields(flow_backend)
+    ground_truth = LoadOnly(dataset, fields - {"frames"})
+    dataset = LoadOnly(dataset, fields)
     loader = make_loader(dataset, int(t.batch_size), 0)
     if t.get("warmup", True):
         # One untimed batch through every condition: first calls (oneDNN kernels, cached filter matrices,
@@ -176,7 +189,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                             int(cfg.seed), precision, progress=False)
         sweep_runs.append(outcome.seconds)
         with tempfile.TemporaryDirectory(prefix="kittic_", dir=output_dir(cfg)) as tmp:
-            kittic_runs.append(kittic_workflow(dataset, conditions, Path(tmp), evaluate))
+            kittic_runs.append(kittic_workflow(dataset, conditions, Path(tmp), evaluate, ground_truth))
     sweep_s = min(sweep_runs)
     kittic = min(kittic_runs, key=lambda k: k["write_seconds"] + k["eval_seconds"])
     kittic_s = kittic["write_seconds"] + kittic["eval_seconds"]

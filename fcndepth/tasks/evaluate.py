@@ -25,8 +25,10 @@ from fcndepth.eval.report import write_report
 from fcndepth.eval.tables import to_csv
 from fcndepth.evaluation import (
     ExampleCollector,
+    LoadOnly,
     check_data_for_inputs,
     evaluate_model,
+    evaluation_fields,
     make_loader,
     reference_models,
 )
@@ -99,7 +101,9 @@ def evaluate_checkpoint(
     print(f"evaluating {name} ({ckpt}) on {source.describe()}, split {split}, {len(dataset)} frames, "
           f"{precision} on {device}")
     flow_norm = FlowNormalization.from_dict(meta["flow_input"])
-    loader = make_loader(dataset, int(opts.batch_size), int(opts.num_workers))
+    # Only what the evaluation reads: no class map, no exact flow unless flow=gt.
+    loader = make_loader(LoadOnly(dataset, evaluation_fields(flow_backend)), int(opts.batch_size),
+                         int(opts.num_workers))
     evaluator = instantiate(cfg.metrics)
     n_examples = int(opts.num_examples)
     examples = ExampleCollector(n_examples, stride=max(1, len(dataset) // max(1, n_examples)))

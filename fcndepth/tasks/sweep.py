@@ -135,7 +135,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         CheckpointError: for a missing or corrupt checkpoint, or one trained for another input kind.
     """
     from fcndepth.eval.metrics import HIGHER_IS_BETTER, METRIC_NAMES
-    from fcndepth.evaluation import make_loader, reference_models
+    from fcndepth.evaluation import LoadOnly, evaluation_fields, make_loader, reference_models
     from fcndepth.flow.base import check_source_for
 
     t = cfg.task
@@ -172,7 +172,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     dataset = source.dataset(t.split)
     if t.max_frames is not None and len(dataset) > t.max_frames:
         dataset = Subset(dataset, range(int(t.max_frames)))
-    loader = make_loader(dataset, int(t.batch_size), int(t.num_workers))
+    # Only what the sweep reads: no class map, no exact flow unless flow=gt.
+    loader = make_loader(LoadOnly(dataset, evaluation_fields(flow_backend)), int(t.batch_size), int(t.num_workers))
     log.info("sweep: %d frames of %s split %r × %d conditions, models %s, flow %s, %s on %s", len(dataset),
              source.describe(), t.split, len(conditions), [m.name for m in models], flow_backend, precision, device)
     outcome = run_sweep(models, conditions, loader, lambda: instantiate(cfg.metrics), flow_backend, device,

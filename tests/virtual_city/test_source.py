@@ -67,6 +67,25 @@ class TestContract:
         batch = torch.utils.data.default_collate([ds[0], ds[1]])
         assert batch["image_t"].shape == (2, 3, 32, 96) and batch["has_prev"].all()
 
+    @pytest.mark.parametrize("kw", [{}, {"height": 16, "width": 48, "render_height": 32, "render_width": 96},
+                                    {"width": 64, "render_width": 96, "fit": "crop"}])
+    def test_load_reads_only_the_fields_asked_for(self, prepared, kw):
+        ds = small(prepared.root, **kw).dataset("train") if kw else prepared.dataset("train")
+        full = ds[1]
+        assert set(ds.load(1)) == set(full)
+        gt = ds.load(1, frozenset())
+        assert set(gt) == set(full) - {"image_t", "image_prev", "flow_gt", "flow_valid", "class_id"}
+        frames = ds.load(1, frozenset({"frames"}))
+        assert set(frames) == set(gt) | {"image_t", "image_prev"}
+        for part in (gt, frames, ds.load(1, frozenset({"flow", "class"}))):
+            for key, value in part.items():
+                assert (value == full[key]) if key == "name" else torch.equal(value, full[key]), key
+
+    def test_load_rejects_an_unknown_field(self, prepared):
+        with pytest.raises(ConfigError, match=r"fields: unknown \['depth'\]; expected a subset of \['frames', 'flow', "
+                                              r"'class'\]"):
+            prepared.dataset("train").load(0, frozenset({"frames", "depth"}))
+
     def test_source_attributes(self, prepared):
         assert prepared.splits == ("train", "val")
         assert prepared.provides == frozenset({"flow_gt", "flow_valid", "T_prev_from_t", "class_id"})
