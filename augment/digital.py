@@ -12,9 +12,10 @@ from kornia.enhance import jpeg_codec_differentiable
 from torch import nn
 
 from fcndepth.augment.filtering import apply_last_axis, apply_rows, banded_tiles
-from fcndepth.augment.fused import is_channels_last, map_images, use_fused
+from fcndepth.augment.fused import NUMPY_FLOATS, is_channels_last, use_fused
 from fcndepth.augment.params import check_range, per_sample
 from fcndepth.checks import check_image, check_shape
+from fcndepth.device import thread_map
 
 
 def jpeg(image: torch.Tensor, quality: float | torch.Tensor) -> torch.Tensor:
@@ -89,7 +90,7 @@ def jpeg_libjpeg(image: torch.Tensor, quality: list[int]) -> torch.Tensor:
             for c, plane in enumerate(cv2.split(rgb)):
                 cv2.divide(plane, _DIVISOR_255, dst=dst[i, c], dtype=cv2.CV_32F)
 
-    map_images(code, image.shape[0])
+    thread_map(code, image.shape[0])
     if not all(in_range):
         check_image(image, "image")  # raises with the range of the whole batch
     return out
@@ -126,7 +127,7 @@ def pixelate(image: torch.Tensor, factor: float) -> torch.Tensor:
     small = (max(1, int(h * f)), max(1, int(w * f)))
     if small == (h, w):
         return image.clone()
-    if use_fused(image) and image.dtype in (torch.float16, torch.float32, torch.float64):  # numpy's floats
+    if use_fused(image) and image.dtype in NUMPY_FLOATS:
         return _pixelate_segments(image, small)
     rows = banded_tiles(box_shrink_matrix(h, small[0], image.dtype, image.device).t(), 64)
     cols = banded_tiles(box_shrink_matrix(w, small[1], image.dtype, image.device).t(), 64)

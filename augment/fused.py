@@ -7,7 +7,8 @@ the images spread over the shared thread pool): each image's [0, 1] check runs j
 image (5.6 MB) is read from cache by the op. Why not smaller, cache-sized chunks: under
 ``OMP_WAIT_POLICY=PASSIVE`` every torch call cost about 40 us of thread wake-up on the 2-core machine whatever
 its size, so a chunk loop (48 chunks of 128 K values per batch, 6 steps each) took 15-37 ms against 10 ms for
-the same steps on the whole batch. Per-image work in OpenCV runs in a thread pool (:func:`map_images`). The ops
+the same steps on the whole batch. Per-image work in OpenCV runs in the shared thread pool
+(:func:`fcndepth.device.thread_map`). The ops
 keep their plain torch (or kornia) expression for autograd and other devices; :func:`use_fused` picks the path.
 """
 
@@ -106,10 +107,3 @@ def power_into(x: torch.Tensor, exponent: float | torch.Tensor, out: torch.Tenso
     torch.log(x, out=out)
     return out.mul_(exponent).exp_()
 
-
-def map_images(fn: Callable[[int], None], count: int) -> None:
-    """Call ``fn(i)`` for ``i`` in ``range(count)`` on the shared thread pool (:func:`fcndepth.device.thread_map`).
-
-    For per-image work in libraries that release the GIL (OpenCV, Pillow's codecs, numpy's large loops).
-    """
-    thread_map(fn, count)

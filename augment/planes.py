@@ -38,7 +38,6 @@ TILE_AREA = 126
 BORDERS = {"replicate": cv2.BORDER_REPLICATE, "reflect": cv2.BORDER_REFLECT_101}
 
 
-
 def check_layout(x: torch.Tensor, name: str = "image") -> None:
     """Raise ``check_image``'s errors for the shape and dtype of ``x`` only (the engine checks the range itself)."""
     check_shape(x, ["B", 3, "H", "W"], name)

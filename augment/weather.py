@@ -18,9 +18,10 @@ from kornia.augmentation import RandomRain, RandomSnow
 from kornia.contrib import diamond_square
 from torch import nn
 
-from fcndepth.augment.fused import is_channels_last, map_checked, map_images, use_fused
+from fcndepth.augment.fused import is_channels_last, map_checked, use_fused
 from fcndepth.augment.params import check_range, per_sample
 from fcndepth.checks import check_image, check_shape
+from fcndepth.device import thread_map
 from fcndepth.errors import ShapeError
 
 # The fog field is grown at 1/FIELD_REDUCTION of the image size (see plasma_field).
@@ -305,7 +306,7 @@ def _snow_opencv(image: torch.Tensor, coefficient: list[float], brightness: list
         np.copyto(light, scaled, where=light < np.float32(coefficient[i]))
         np.clip(cv2.cvtColor(hls, cv2.COLOR_HLS2RGB, dst=dst[i]), 0.0, 1.0, out=dst[i])
 
-    map_images(one, b)
+    thread_map(one, b)
     if not all(in_range):
         check_image(image, "image")  # raises with the range of the whole batch
     return out.permute(0, 3, 1, 2)

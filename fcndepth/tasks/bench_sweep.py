@@ -177,6 +177,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         first = make_loader(Subset(dataset, range(min(int(t.batch_size), n))), int(t.batch_size), 0)
         run_sweep([swept], conditions, first, lambda: instantiate(cfg.metrics), flow_backend, device, int(cfg.seed),
                   precision, progress=False)
+
     def evaluate(ds: Dataset) -> dict[str, float]:
         return evaluate_model(swept.model, make_loader(ds, int(t.batch_size), 0), instantiate(cfg.metrics),
                               flow_backend, swept.flow_norm, device, precision, progress=False)
