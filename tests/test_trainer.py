@@ -23,6 +23,35 @@ def _weights(model: torch.nn.Module) -> dict[str, torch.Tensor]:
     return {k: v.detach().clone() for k, v in model.state_dict().items()}
 
 
+class RecordingFlow:
+    """A zero flow that records whether each pair it is given is motionless and which K it came with."""
+
+    def __init__(self) -> None:
+        self.static: list[bool] = []
+        self.cx: list[float] = []
+
+    def __call__(self, image_t, image_prev, batch=None):
+        self.static += [bool(torch.equal(a, b)) for a, b in zip(image_t, image_prev)]
+        self.cx += batch["K"][:, 0, 2].tolist()
+        return torch.zeros(image_t.shape[0], 2, *image_t.shape[-2:])
+
+
+class TestPairRecipe:
+    def test_static_pairs_reach_the_flow_backend(self, tmp_path):
+        for p, expect in ((1.0, {True}), (0.0, {False})):
+            trainer = make_trainer(tmp_path / str(p), epochs=1, static_pair_prob=p)
+            trainer.flow_backend = flow = RecordingFlow()
+            trainer.fit(PairDataset(4))
+            assert set(flow.static) == expect
+
+    def test_mirrored_pairs_come_with_mirrored_k(self, tmp_path):
+        trainer = make_trainer(tmp_path, epochs=2, hflip_prob=0.5)
+        trainer.flow_backend = flow = RecordingFlow()
+        trainer.fit(PairDataset(4))
+        # PairDataset's c_x is W / 2 = 32 on a 64 px grid: mirrored it is 63 - 32 = 31.
+        assert set(flow.cx) == {32.0, 31.0}
+
+
 class TestLearning:
     @pytest.mark.slow
     def test_overfits_a_few_frames(self, tmp_path):
@@ -130,6 +159,8 @@ class TestBadInput:
         ("lr_milestones", [0.9, 0.5], "increasing fractions"),
         ("precision", "fp16", "trainer.precision"),
         ("lr", -1.0, "trainer.lr must be > 0"),
+        ("hflip_prob", 1.5, "trainer.hflip_prob must be in"),
+        ("static_pair_prob", -0.1, "trainer.static_pair_prob must be in"),
     ])
     def test_settings_are_checked(self, field, value, match):
         with pytest.raises(ConfigError, match=match):

@@ -29,3 +29,8 @@ checkpoint_every_steps: null
 resume: null
 progress: true
 log_every_steps: 1
+# Training pairs mirrored left to right (frames, depth, K, exact flow and pose together).
+hflip_prob: 0.0
+# Training pairs shown without motion (previous frame = current frame), so that a flow model also predicts
+# depth on single frames; fcndepth/training/pairs.py.
+static_pair_prob: 0.0

@@ -21,6 +21,7 @@ import torch
 from torch import nn
 
 from fcndepth.errors import ConfigError
+from fcndepth.models.camera import CAMERA_CHANNELS, camera_channels, check_intrinsics
 from fcndepth.models.inputs import input_channels
 from fcndepth.models.layers import (
     LogDepthHead,
@@ -46,6 +47,10 @@ class DepthFCN(nn.Module):
             depth score); ``None`` takes the encoder widths at the same resolution, ``(widths[2], widths[1])``.
         skip: concatenate the encoder features at 1/8 and 1/4 resolution into the decoder (the variant
             the paper tried and dropped for speed).
+        camera_channels: append the three camera-aware channels of :mod:`fcndepth.models.camera` (ray
+            coordinates from ``K`` and the depth of a level ground plane) to the input, so that the network
+            knows where each pixel looks; ``forward`` then reads ``K`` (a KITTI-like default without it).
+        camera_height_m: the height of the ground plane below the camera in the ``ground`` channel.
         min_depth_m: nearest depth the network can output.
         max_depth_m: farthest depth the network can output.
 
@@ -54,7 +59,7 @@ class DepthFCN(nn.Module):
             or an empty depth range.
 
     Shape:
-        - Input: (B, C, H, W) with C = 3 or 5 and H, W multiples of 16.
+        - Input: (B, C, H, W) with C = 3 or 5 and H, W multiples of 16; ``K`` (B, 3, 3) or None.
         - Output: (B, 1, H, W) float32 depth in metres, inside (min_depth_m, max_depth_m).
 
     Example:
@@ -73,6 +78,8 @@ class DepthFCN(nn.Module):
         skip: bool = False,
         min_depth_m: float = 0.5,
         max_depth_m: float = 200.0,
+        camera_channels: bool = False,
+        camera_height_m: float = 1.65,
     ) -> None:
         super().__init__()
         self.inputs = str(inputs)
@@ -83,8 +90,12 @@ class DepthFCN(nn.Module):
         self.decoder_widths = positive_ints(decoder_widths, 2, "model.decoder_widths")
         self.skip = bool(skip)
         self.min_depth_m, self.max_depth_m = check_depth_range(min_depth_m, max_depth_m, "model")
+        self.camera_channels = bool(camera_channels)
+        self.camera_height_m = float(camera_height_m)
+        if not self.camera_height_m > 0:
+            raise ConfigError(f"model.camera_height_m must be > 0, got {camera_height_m}")
 
-        chans = (self.in_channels, *self.widths)
+        chans = (self.in_channels + (CAMERA_CHANNELS if self.camera_channels else 0), *self.widths)
         self.enc1, self.enc2, self.enc3, self.enc4, self.enc5 = (
             conv3x3_relu(chans[i], chans[i + 1], ENCODER_STRIDES[i]) for i in range(5)
         )
@@ -100,13 +111,20 @@ class DepthFCN(nn.Module):
         nn.init.normal_(self.up3.weight, std=1e-3)
 
     def forward(self, x: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:
-        """Return (B, 1, H, W) depth in metres for the input ``x``; ``K`` is accepted and ignored.
+        """Return (B, 1, H, W) depth in metres for the input ``x`` and intrinsics ``K`` (B, 3, 3).
+
+        ``K`` is read only with ``camera_channels`` (None: the KITTI-like default for the input size).
 
         Raises:
-            ShapeError: if ``x`` is not (B, in_channels, H, W) float with H and W multiples of 16.
+            ShapeError: if ``x`` is not (B, in_channels, H, W) float with H and W multiples of 16, or ``K``
+                not (B, 3, 3).
         """
         if not torch.jit.is_scripting():
-            self._check(x)
+            self._check(x, K)
+        if self.camera_channels:
+            cam = camera_channels(K, x.shape[0], x.shape[2], x.shape[3], self.camera_height_m, self.min_depth_m,
+                                  self.max_depth_m, dtype=x.dtype, device=x.device)
+            x = torch.cat([x, cam], dim=1)
         f1 = self.enc1(x)
         f2 = self.enc2(f1)
         f3 = self.enc3(f2)
@@ -119,15 +137,17 @@ class DepthFCN(nn.Module):
             u2 = torch.cat([u2, f2], dim=1)
         return self.head(self.up3(u2))
 
-    def _check(self, x: torch.Tensor) -> None:
+    def _check(self, x: torch.Tensor, K: torch.Tensor | None) -> None:
         if checks_enabled():
             check_model_input(x, self.in_channels, DOWNSAMPLE, type(self).__name__)
+            if self.camera_channels:
+                check_intrinsics(K, x.shape[0])
 
     def extra_repr(self) -> str:
         """Return the settings shown by ``print(model)``."""
         return (
             f"inputs={self.inputs!r}, widths={self.widths}, decoder_widths={self.decoder_widths}, skip={self.skip}, "
-            f"depth_range_m=({self.min_depth_m}, {self.max_depth_m})"
+            f"depth_range_m=({self.min_depth_m}, {self.max_depth_m}), camera_channels={self.camera_channels}"
         )
 
 

@@ -40,6 +40,11 @@ class TrainerSettings:
         resume: null (start fresh), ``auto`` (``checkpoints/last.pt`` of this run's folder if present) or a path.
         progress: show the tqdm bar.
         log_every_steps: record the training loss in the history every N steps.
+        hflip_prob: share of training pairs mirrored left to right (frames, depth, K, exact flow and pose
+            together; :func:`fcndepth.training.pairs.hflip_pairs`).
+        static_pair_prob: share of training pairs whose previous frame is replaced by the current one, so
+            that a flow model also learns depth without motion, as on a single frame
+            (:func:`fcndepth.training.pairs.static_pairs`).
 
     Raises:
         ConfigError: naming the field for an out-of-range or unknown value.
@@ -66,6 +71,8 @@ class TrainerSettings:
     resume: str | None = None
     progress: bool = True
     log_every_steps: int = 1
+    hflip_prob: float = 0.0
+    static_pair_prob: float = 0.0
 
     def __post_init__(self) -> None:
         self.lr_milestones = tuple(float(m) for m in self.lr_milestones)
@@ -91,6 +98,9 @@ class TrainerSettings:
             raise ConfigError(f"trainer.lr_min_factor must be in [0, 1], got {self.lr_min_factor}")
         if any(not 0 < m < 1 for m in self.lr_milestones) or list(self.lr_milestones) != sorted(self.lr_milestones):
             raise ConfigError(f"trainer.lr_milestones must be increasing fractions in (0, 1), got {self.lr_milestones}")
+        for name in ("hflip_prob", "static_pair_prob"):
+            if not 0.0 <= float(getattr(self, name)) <= 1.0:
+                raise ConfigError(f"trainer.{name} must be in [0, 1], got {getattr(self, name)}")
         if self.grad_clip_norm is not None and not float(self.grad_clip_norm) > 0:
             raise ConfigError(f"trainer.grad_clip_norm must be > 0 or null, got {self.grad_clip_norm}")
         if self.checkpoint_every_steps is not None and int(self.checkpoint_every_steps) < 1:

@@ -31,6 +31,7 @@ from fcndepth.inference import FlowBackend, batch_intrinsics, model_input
 from fcndepth.io.atomic import write_json_atomic
 from fcndepth.training.distributed import DistInfo, mean_over_processes
 from fcndepth.training.optim import build_optimizer, build_scheduler
+from fcndepth.training.pairs import draw_mask, hflip_pairs, static_pairs
 from fcndepth.training.resume import differing_sections, resolve_resume
 from fcndepth.training.rng import capture_rng, restore_rng
 from fcndepth.training.sampling import ResumableSampler
@@ -193,7 +194,7 @@ class Trainer:
 
     # -- one step ----------------------------------------------------------------------------------
     def _train_step(self, raw: Mapping[str, Any]) -> float:
-        batch = to_device(raw, self.device)
+        batch = self._pair_recipe(to_device(raw, self.device))
         image_t, image_prev = batch["image_t"], batch["image_prev"]
         if self.augment is not None:
             image_t, image_prev = self.augment(image_t, image_prev, depth=batch["depth"], generator=self.aug_gen)
@@ -215,6 +216,17 @@ class Trainer:
         self.optimizer.step()
         self.scheduler.step()
         return float(loss.detach())
+
+    def _pair_recipe(self, batch: dict[str, Any]) -> dict[str, Any]:
+        """Return ``batch`` with the settings' mirrored and motionless pairs (no draws where both are 0)."""
+        n = batch["image_t"].shape[0]
+        flip = draw_mask(n, self.settings.hflip_prob, self.aug_gen)
+        if flip is not None:
+            batch = hflip_pairs(batch, flip)
+        static = draw_mask(n, self.settings.static_pair_prob, self.aug_gen)
+        if static is not None:
+            batch = static_pairs(batch, static)
+        return batch
 
     # -- validation --------------------------------------------------------------------------------
     def validate(self, val_set: Dataset) -> dict[str, float]:

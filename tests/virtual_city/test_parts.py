@@ -107,8 +107,10 @@ class TestClasses:
 
 class TestRealism:
     def test_kitti_statistics(self):
-        stats = kitti_stats(shared_path("kitti_object"))
-        assert stats["frames"] == 3
+        root = shared_path("kitti_object")
+        stats = kitti_stats(root)
+        # Every labelled frame of the shared sample is read (8 today; the sample has grown before).
+        assert stats["frames"] == len(list((root / "image_2").glob("*.png"))) >= 3
         assert 0.40 < stats["horizon_row"] < 0.55
         assert abs(sum(stats[k] for k in depth_bin_names()) - 1) < 1e-9
         assert 0 <= stats["sky"] < 0.5

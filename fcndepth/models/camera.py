@@ -1,0 +1,85 @@
+"""Camera-aware input channels: where each pixel looks, computed from the intrinsics K.
+
+A fully convolutional network with a receptive field of a few dozen pixels cannot tell how far below the
+horizon a pixel lies, which on a road is most of what its depth is. Appending per-pixel ray coordinates to
+the input (the idea of CAM-Convs, Fácil et al., CVPR 2019) gives every layer that position, expressed through
+K so that a network trained at one focal length reads another camera's frames correctly:
+
+- ``ray_x = (u - c_x) / f_x`` and ``ray_y = (v - c_y) / f_y``: the normalised image coordinates of the pixel
+  centre (u, v integer pixel indices, as in KITTI's K);
+- ``ground``: the depth of a level ground plane ``camera_height_m`` below the camera,
+  ``z = camera_height_m / ray_y`` for rays below the horizon, as a share of the log depth range
+  ``(log z - log min_depth_m) / (log max_depth_m - log min_depth_m)`` clipped to [0, 1] (1 above the horizon).
+  It is a feature, not an answer: the network learns where the road is not flat or not there.
+
+Where no K is given (an exported graph's single input, a benchmark) the KITTI-like default of
+:func:`kitti_like_intrinsics` is used.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from fcndepth.checks import check_shape
+from fcndepth.errors import ShapeError
+
+CAMERA_CHANNELS = 3
+# KITTI's left colour camera: f ≈ 721 px over a 1242 px wide frame.
+DEFAULT_FOCAL_REL_WIDTH = 0.58
+
+
+def kitti_like_intrinsics(height: int, width: int, dtype: torch.dtype = torch.float64) -> torch.Tensor:
+    """Return a (3, 3) K for an (height, width) frame: f = 0.58·width, principal point at the centre."""
+    f = 0.58 * width  # DEFAULT_FOCAL_REL_WIDTH, written out for TorchScript
+    return torch.tensor([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]], dtype=dtype)
+
+
+def camera_channels(
+    K: torch.Tensor | None,
+    batch: int,
+    height: int,
+    width: int,
+    camera_height_m: float,
+    min_depth_m: float,
+    max_depth_m: float,
+    dtype: torch.dtype,
+    device: torch.device,
+) -> torch.Tensor:
+    """Return the (B, 3, H, W) channels ``ray_x``, ``ray_y``, ``ground`` for intrinsics ``K`` (B, 3, 3).
+
+    ``K`` None takes :func:`kitti_like_intrinsics` for every image. The values are computed in float32
+    and returned in ``dtype`` on ``device``. It compiles with TorchScript, so it does not check ``K``: see
+    :func:`check_intrinsics`.
+
+    Example:
+        >>> K = torch.tensor([[[10.0, 0, 2], [0, 10.0, 1], [0, 0, 1]]])
+        >>> c = camera_channels(K, 1, 4, 5, 1.0, 0.5, 200.0, torch.float32, torch.device("cpu"))
+        >>> c[0, 1, 3, 0].item()  # ray_y of the bottom row: (3 - 1) / 10
+        0.2
+    """
+    if K is None:
+        K = kitti_like_intrinsics(height, width, torch.float32).expand(batch, 3, 3)
+    K = K.to(device=device, dtype=torch.float32)
+    fx, fy = K[:, 0, 0].view(-1, 1, 1), K[:, 1, 1].view(-1, 1, 1)
+    cx, cy = K[:, 0, 2].view(-1, 1, 1), K[:, 1, 2].view(-1, 1, 1)
+    u = torch.arange(width, dtype=torch.float32, device=K.device).view(1, 1, width)
+    v = torch.arange(height, dtype=torch.float32, device=K.device).view(1, height, 1)
+    ray_x = ((u - cx) / fx).expand(-1, height, -1)
+    ray_y = ((v - cy) / fy).expand(-1, -1, width)
+    log_min, log_range = math.log(min_depth_m), math.log(max_depth_m) - math.log(min_depth_m)
+    # Rays at or above the horizon never meet the ground: they take the far end of the range.
+    ground_m = camera_height_m / ray_y.clamp_min(camera_height_m / max_depth_m)
+    ground = ((torch.log(ground_m) - log_min) / log_range).clamp(0.0, 1.0)
+    return torch.stack([ray_x, ray_y, ground], dim=1).to(dtype)
+
+
+def check_intrinsics(K: torch.Tensor | None, batch: int) -> None:
+    """Raise ShapeError unless ``K`` is None or a (batch, 3, 3) float tensor with positive focal lengths."""
+    if K is None:
+        return
+    check_shape(K, [batch, 3, 3], "K")
+    if not K.is_floating_point() or not bool((K[:, 0, 0] > 0).all() and (K[:, 1, 1] > 0).all()):
+        raise ShapeError(f"K: expected float intrinsics with positive f_x and f_y, got {K.dtype} "
+                         f"{K[:, :2, :2].tolist()}")

@@ -1,0 +1,103 @@
+"""Camera-aware input channels: values against a float64 numpy reference, K handling, the FCN option, export."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from fcndepth.errors import ConfigError, ShapeError
+from fcndepth.models.camera import camera_channels, kitti_like_intrinsics
+from fcndepth.models.fcn import DepthFCN
+
+CPU = torch.device("cpu")
+TINY = (4, 4, 8, 8, 16)
+
+
+def reference(K: np.ndarray, h: int, w: int, cam_h: float, lo: float, hi: float) -> np.ndarray:
+    """The three channels in float64 numpy, pixel by pixel."""
+    out = np.zeros((3, h, w))
+    for v in range(h):
+        for u in range(w):
+            x, y = (u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1]
+            z = cam_h / y if y > 0 else np.inf
+            z = min(z, hi)
+            out[:, v, u] = x, y, np.clip((np.log(z) - np.log(lo)) / (np.log(hi) - np.log(lo)), 0, 1)
+    return out
+
+
+class TestCameraChannels:
+    def test_against_numpy(self) -> None:
+        K = np.array([[[50.0, 0, 11.5], [0, 45.0, 3.2], [0, 0, 1]], [[80.0, 0, 9.0], [0, 80.0, 4.0], [0, 0, 1]]])
+        got = camera_channels(torch.tensor(K, dtype=torch.float32), 2, 12, 24, 1.65, 0.5, 200.0, torch.float32, CPU)
+        assert got.shape == (2, 3, 12, 24) and got.dtype == torch.float32
+        for b in range(2):
+            np.testing.assert_allclose(got[b].numpy(), reference(K[b], 12, 24, 1.65, 0.5, 200.0), atol=2e-6)
+
+    def test_hand_computed_ground(self) -> None:
+        # f = 10, c_y = 1: row 3 looks 0.2 below the horizon, so a ground plane 2 m down is 10 m away.
+        K = torch.tensor([[[10.0, 0, 2], [0, 10.0, 1], [0, 0, 1]]])
+        c = camera_channels(K, 1, 4, 5, 2.0, 1.0, 100.0, torch.float64, CPU)
+        assert c[0, 2, 3, 0].item() == pytest.approx(np.log(10.0) / np.log(100.0))
+        assert c[0, 2, 1, 4].item() == 1.0  # the horizon row: the far end of the range
+        assert c[0, 2, 0, 0].item() == 1.0  # above the horizon
+        assert c[0, 0, 0, 4].item() == pytest.approx(0.2) and c[0, 1, 0, 0].item() == pytest.approx(-0.1)
+
+    def test_default_k_is_kitti_like(self) -> None:
+        K = kitti_like_intrinsics(32, 64)
+        assert K[0, 0].item() == pytest.approx(0.58 * 64) and K[1, 2].item() == pytest.approx(15.5)
+        none = camera_channels(None, 3, 32, 64, 1.65, 0.5, 200.0, torch.float32, CPU)
+        given = camera_channels(K.float().expand(3, 3, 3), 3, 32, 64, 1.65, 0.5, 200.0, torch.float32, CPU)
+        torch.testing.assert_close(none, given)
+
+    def test_dtype_follows_request(self) -> None:
+        c = camera_channels(None, 1, 16, 16, 1.65, 0.5, 200.0, torch.bfloat16, CPU)
+        assert c.dtype == torch.bfloat16
+
+
+class TestCameraFCN:
+    def net(self) -> DepthFCN:
+        torch.manual_seed(0)
+        return DepthFCN(widths=TINY, camera_channels=True).eval()
+
+    def test_first_layer_takes_three_more_channels(self) -> None:
+        net = self.net()
+        assert net.in_channels == 5 and net.enc1[0].in_channels == 8
+        assert DepthFCN(widths=TINY, inputs="image", camera_channels=True).enc1[0].in_channels == 6
+
+    def test_output_depends_on_k(self) -> None:
+        net, x = self.net(), torch.rand(2, 5, 32, 64)
+        K1 = kitti_like_intrinsics(32, 64).float().expand(2, 3, 3)
+        K2 = K1.clone()
+        K2[:, 1, 2] -= 8.0  # the horizon 8 rows higher
+        with torch.no_grad():
+            assert (net(x, K=K1) - net(x, K=K2)).abs().max() > 1e-6
+            torch.testing.assert_close(net(x, K=K1), net(x))  # None = the KITTI-like default
+
+    def test_without_option_k_is_ignored(self) -> None:
+        torch.manual_seed(0)
+        net, x = DepthFCN(widths=TINY).eval(), torch.rand(1, 5, 32, 64)
+        with torch.no_grad():
+            torch.testing.assert_close(net(x, K=torch.eye(3)[None] * 30), net(x))
+
+    def test_bad_k(self) -> None:
+        net, x = self.net(), torch.rand(2, 5, 32, 64)
+        with pytest.raises(ShapeError, match="K"):
+            net(x, K=torch.eye(3)[None])
+        with pytest.raises(ShapeError, match="positive f_x"):
+            net(x, K=torch.zeros(2, 3, 3))
+        with pytest.raises(ConfigError, match="camera_height_m"):
+            DepthFCN(widths=TINY, camera_channels=True, camera_height_m=0.0)
+
+    def test_scripted_and_traced_match_eager(self) -> None:
+        net, x = self.net(), torch.rand(1, 5, 32, 64)
+        K = kitti_like_intrinsics(32, 64).float()[None]
+        with torch.no_grad():
+            ref = net(x, K=K)
+            torch.testing.assert_close(torch.jit.script(net)(x, K), ref, rtol=1e-4, atol=1e-4)
+            torch.testing.assert_close(torch.jit.trace(net, (x,))(x), net(x), rtol=1e-4, atol=1e-4)
+
+    def test_gradient_reaches_first_layer(self) -> None:
+        net = self.net().train()
+        net(torch.rand(1, 5, 32, 64)).mean().backward()
+        assert net.enc1[0].weight.grad[:, 5:].abs().sum() > 0

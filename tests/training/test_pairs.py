@@ -1,0 +1,100 @@
+"""Mirrored and motionless training pairs: every field of the batch stays consistent with the others."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from fcndepth.augment.warp import backward_warp
+from fcndepth.training.pairs import draw_mask, hflip_pairs, static_pairs
+
+
+def batch(b: int = 3, h: int = 8, w: int = 12, seed: int = 0) -> dict:
+    g = torch.Generator().manual_seed(seed)
+    angle = 0.1
+    T = torch.eye(4).repeat(b, 1, 1)
+    T[:, 0, 0], T[:, 0, 2], T[:, 2, 0], T[:, 2, 2] = np.cos(angle), np.sin(angle), -np.sin(angle), np.cos(angle)
+    T[:, :3, 3] = torch.tensor([0.3, -0.1, -1.2])
+    return {
+        "image_t": torch.rand(b, 3, h, w, generator=g),
+        "image_prev": torch.rand(b, 3, h, w, generator=g),
+        "depth": torch.rand(b, 1, h, w, generator=g) * 50 + 1,
+        "valid": torch.rand(b, 1, h, w, generator=g) > 0.3,
+        "flow_gt": torch.randn(b, 2, h, w, generator=g) * 2,
+        "flow_valid": torch.rand(b, 1, h, w, generator=g) > 0.2,
+        "K": torch.tensor([[7.0, 0, 5.3], [0, 7.0, 3.6], [0, 0, 1]]).repeat(b, 1, 1),
+        "T_prev_from_t": T,
+        "has_prev": torch.ones(b, dtype=torch.bool),
+        "name": [f"f{i}" for i in range(b)],
+    }
+
+
+class TestHflip:
+    def test_only_masked_pairs_change(self) -> None:
+        x = batch()
+        mask = torch.tensor([True, False, True])
+        y = hflip_pairs(x, mask)
+        torch.testing.assert_close(y["image_t"][0], x["image_t"][0].flip(-1))
+        torch.testing.assert_close(y["image_t"][1], x["image_t"][1])
+        assert torch.equal(y["valid"][2], x["valid"][2].flip(-1))
+        assert y["name"] == x["name"] and torch.equal(y["K"][1], x["K"][1])
+
+    def test_twice_is_identity(self) -> None:
+        x = batch()
+        mask = torch.tensor([True, True, False])
+        y = hflip_pairs(hflip_pairs(x, mask), mask)
+        for key in ("image_t", "image_prev", "depth", "flow_gt", "K", "T_prev_from_t"):
+            torch.testing.assert_close(y[key], x[key], atol=1e-6, rtol=0)
+
+    def test_flow_still_warps_the_mirrored_frames(self) -> None:
+        # Warping frame t-1 by the flow gives frame t's grid; mirroring both sides must commute with it.
+        x = batch()
+        mask = torch.ones(3, dtype=torch.bool)
+        y = hflip_pairs(x, mask)
+        before = backward_warp(x["image_prev"], x["flow_gt"])
+        after = backward_warp(y["image_prev"], y["flow_gt"])
+        torch.testing.assert_close(after, before.flip(-1), atol=1e-5, rtol=0)
+
+    def test_k_projects_mirrored_points(self) -> None:
+        x = batch(b=1)
+        y = hflip_pairs(x, torch.ones(1, dtype=torch.bool))
+        P = torch.tensor([1.7, 0.4, 9.0])
+        Pm = P * torch.tensor([-1.0, 1.0, 1.0])
+        u = (x["K"][0] @ P)[0] / P[2]
+        um = (y["K"][0] @ Pm)[0] / Pm[2]
+        assert abs(float(um) - (12 - 1 - float(u))) < 1e-5
+
+    def test_pose_acts_on_mirrored_points(self) -> None:
+        x = batch(b=1)
+        y = hflip_pairs(x, torch.ones(1, dtype=torch.bool))
+        S = torch.diag(torch.tensor([-1.0, 1, 1, 1]))
+        p = torch.tensor([2.0, -0.5, 11.0, 1.0])
+        torch.testing.assert_close(y["T_prev_from_t"][0] @ (S @ p), S @ (x["T_prev_from_t"][0] @ p))
+        assert abs(float(torch.linalg.det(y["T_prev_from_t"][0, :3, :3])) - 1) < 1e-5
+
+
+class TestStatic:
+    def test_masked_pairs_have_no_motion(self) -> None:
+        x = batch()
+        mask = torch.tensor([False, True, False])
+        y = static_pairs(x, mask)
+        assert torch.equal(y["image_prev"][1], x["image_t"][1])
+        assert torch.equal(y["image_prev"][0], x["image_prev"][0])
+        assert torch.equal(y["flow_gt"][1], torch.zeros_like(x["flow_gt"][1]))
+        assert torch.equal(y["T_prev_from_t"][1], torch.eye(4))
+        assert y["has_prev"].tolist() == [True, False, True]
+        assert torch.equal(x["has_prev"], torch.ones(3, dtype=torch.bool))  # the input batch is left alone
+
+
+class TestDrawMask:
+    def test_zero_draws_nothing(self) -> None:
+        g = torch.Generator().manual_seed(5)
+        state = g.get_state()
+        assert draw_mask(4, 0.0, g) is None
+        assert torch.equal(g.get_state(), state)
+
+    def test_share(self) -> None:
+        g = torch.Generator().manual_seed(5)
+        m = draw_mask(20000, 0.3, g)
+        assert m.dtype == torch.bool and abs(m.float().mean().item() - 0.3) < 0.02
+        assert bool(draw_mask(10, 1.0, g).all())
