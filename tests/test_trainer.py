@@ -52,6 +52,26 @@ class TestPairRecipe:
         assert set(flow.cx) == {32.0, 31.0}
 
 
+class TestTensorBoard:
+    def test_event_file_holds_the_history(self, tmp_path):
+        from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+        trainer = make_trainer(tmp_path, epochs=2, tensorboard=True)
+        result = trainer.fit(PairDataset(4), PairDataset(2, seed=1))
+        acc = EventAccumulator(str(tmp_path / "tensorboard"))
+        acc.Reload()
+        losses = [(e.step, e.value) for e in acc.Scalars("train/loss")]
+        expect = [(r["step"], r["loss"]) for r in result.history["steps"]]
+        assert [s for s, _ in losses] == [s for s, _ in expect]
+        np.testing.assert_allclose([v for _, v in losses], [v for _, v in expect], rtol=1e-6)
+        val = [e.value for e in acc.Scalars("val/loss")]
+        np.testing.assert_allclose(val, [r["val_loss"] for r in result.history["epochs"]], rtol=1e-6)
+
+    def test_off_by_default_writes_nothing(self, tmp_path):
+        make_trainer(tmp_path, epochs=1).fit(PairDataset(2))
+        assert not (tmp_path / "tensorboard").exists()
+
+
 class TestLearning:
     @pytest.mark.slow
     def test_overfits_a_few_frames(self, tmp_path):

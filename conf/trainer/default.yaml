@@ -34,3 +34,5 @@ hflip_prob: 0.0
 # Training pairs shown without motion (previous frame = current frame), so that a flow model also predicts
 # depth on single frames; fcndepth/training/pairs.py.
 static_pair_prob: 0.0
+# Also write a TensorBoard log in <run>/tensorboard (needs the optional extra: pip install -e ".[tensorboard]").
+tensorboard: false

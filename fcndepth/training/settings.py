@@ -45,6 +45,7 @@ class TrainerSettings:
         static_pair_prob: share of training pairs whose previous frame is replaced by the current one, so
             that a flow model also learns depth without motion, as on a single frame
             (:func:`fcndepth.training.pairs.static_pairs`).
+        tensorboard: also write the history as a TensorBoard log in ``<run>/tensorboard`` (optional extra).
 
     Raises:
         ConfigError: naming the field for an out-of-range or unknown value.
@@ -73,6 +74,7 @@ class TrainerSettings:
     log_every_steps: int = 1
     hflip_prob: float = 0.0
     static_pair_prob: float = 0.0
+    tensorboard: bool = False
 
     def __post_init__(self) -> None:
         self.lr_milestones = tuple(float(m) for m in self.lr_milestones)

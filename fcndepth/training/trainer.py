@@ -36,6 +36,7 @@ from fcndepth.training.resume import differing_sections, resolve_resume
 from fcndepth.training.rng import capture_rng, restore_rng
 from fcndepth.training.sampling import ResumableSampler
 from fcndepth.training.settings import TrainerSettings
+from fcndepth.training.tensorboard import TensorBoardLog
 
 log = logging.getLogger(__name__)
 
@@ -130,6 +131,8 @@ class Trainer:
         self.best: dict[str, Any] = {"value": None, "epoch": None}
         # The RNG states matching the step counters (taken after each step), saved when interrupted mid-step.
         self._rng_now: dict[str, Any] | None = None
+        self.tb = TensorBoardLog(self.out_dir / "tensorboard", False)
+        self._total_steps, self._session = 0, (time.perf_counter(), 0)
 
     # -- checkpoints -------------------------------------------------------------------------------
     def _state(self, rng: dict[str, Any]) -> dict[str, Any]:
@@ -277,6 +280,8 @@ class Trainer:
                   f"{len(train_set)} frames, {steps_per_epoch} steps/epoch x {s.epochs} epochs")
         self.model.train()
         self._rng_now = capture_rng({"augment": self.aug_gen})
+        self._total_steps, self._session = total_steps, (time.perf_counter(), self.step)
+        self.tb = TensorBoardLog(self.out_dir / "tensorboard", bool(s.tensorboard) and self.dist.is_main)
         try:
             while self.epoch < s.epochs:
                 self._run_epoch(train_set, sampler, steps_per_epoch)
@@ -292,6 +297,8 @@ class Trainer:
                 print(f"\ninterrupted: saved {path} at epoch {self.epoch}, step {self.step}; "
                       f"continue with trainer.resume={path}")
             raise
+        finally:
+            self.tb.close()
         last = self.checkpoint_dir / "last.pt"
         best = self.checkpoint_dir / "best.pt"
         return TrainResult(self.history, last if last.is_file() else None, best if best.is_file() else None,
@@ -316,9 +323,10 @@ class Trainer:
             n_images += raw["image_t"].shape[0]
             loss_sum, n_steps = loss_sum + loss, n_steps + 1
             rate = n_images * self.dist.world_size / max(time.perf_counter() - t0, 1e-9)
-            bar.set_postfix(loss=f"{loss:.4f}", lr=f"{lr:.2e}", img_s=f"{rate:.1f}")
+            bar.set_postfix(loss=f"{loss:.4f}", lr=f"{lr:.2e}", img_s=f"{rate:.1f}", eta=self._eta())
             if self.step % s.log_every_steps == 0:
                 self.history["steps"].append({"step": self.step, "epoch": self.epoch + 1, "loss": loss, "lr": lr})
+                self.tb.step(self.step, loss, lr)
             if s.checkpoint_every_steps and self.step % s.checkpoint_every_steps == 0 \
                     and self.step_in_epoch < steps_per_epoch:
                 self.save("last.pt")
@@ -333,6 +341,15 @@ class Trainer:
             "images_per_s": n_images * self.dist.world_size / max(seconds, 1e-9),
         })
 
+    def _eta(self) -> str:
+        """Return the time the remaining optimiser steps of the whole run take at this session's pace (h:mm:ss)."""
+        t0, step0 = self._session
+        done = self.step - step0
+        if done <= 0:
+            return "?"
+        left = (self._total_steps - self.step) * (time.perf_counter() - t0) / done
+        return time.strftime("%H:%M:%S", time.gmtime(max(0.0, left)))
+
     def _end_epoch_validation(self, val_set: Dataset) -> None:
         if not self.dist.is_main:
             return
@@ -341,7 +358,7 @@ class Trainer:
         record.update({f"val_{k}": v for k, v in results.items()})
         shown = ", ".join(f"{k} {results[k]:.4f}" for k in ("loss", "abs_rel", "delta1") if k in results)
         print(f"epoch {self.epoch}/{self.settings.epochs}: train loss {record['train_loss']:.4f}, val {shown}, "
-              f"{record['images_per_s']:.1f} images/s")
+              f"{record['images_per_s']:.1f} images/s, training left {self._eta()}")
 
     def _save_epoch_end(self, validated: bool | None) -> None:
         """Write ``last.pt`` (and ``best.pt`` when the monitored value improved) and ``history.json``.
@@ -352,6 +369,7 @@ class Trainer:
         if not self.dist.is_main:
             return
         record = self.history["epochs"][-1]
+        self.tb.epoch(record)
         key = "train_loss" if validated is None else f"val_{self.settings.monitor}"
         better = False
         if validated is not False:
