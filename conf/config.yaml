@@ -10,6 +10,8 @@ defaults:
   - trainer: default
   - metrics: default
   - augment: none
+  # Real frames scored in every report beside the split (conf/real/; null: none): real=kitti_object
+  - real: null
   - hydra: default
   - _self_
 

@@ -46,6 +46,7 @@ def write_report(
     references: Sequence[str] = (),
     figures: Mapping[str, str | os.PathLike] | None = None,
     training: Mapping[str, Any] | None = None,
+    extra_tables: Mapping[str, tuple[str, Mapping[str, Mapping[str, float]], str]] | None = None,
 ) -> Path:
     """Write ``out_dir/report.md`` and the results table as ``out_dir/results.{md,csv,tex,json}``; return the report.
 
@@ -58,6 +59,8 @@ def write_report(
         references: which columns are reference baselines (explained in the caption).
         figures: caption -> PNG path (made relative to ``out_dir`` in the Markdown).
         training: the training summary (epochs, steps, best value, seconds), if this run trained.
+        extra_tables: name -> (section heading, results, caption) of further tables in the same layout (the
+            real-frame table), each also written as ``results_<name>.{md,csv,tex,json}``.
     """
     out_dir = Path(out_dir)
     rows, columns = results_rows(results)
@@ -66,6 +69,10 @@ def write_report(
     lines = [f"# {title}", ""]
     lines += [f"- **{k}**: {v}" for k, v in facts.items() if v is not None]
     lines += ["", "## Results", "", to_markdown(rows, columns, caption)]
+    for stem, (heading, extra, extra_caption) in (extra_tables or {}).items():
+        extra_rows, extra_columns = results_rows(extra)
+        write_tables(out_dir / f"results_{stem}", extra_rows, extra_columns, extra_caption)
+        lines += [f"## {heading}", "", to_markdown(extra_rows, extra_columns, extra_caption)]
     if training:
         lines += ["## Training", ""]
         lines += [f"- **{k}**: {_fmt(v)}" for k, v in training.items() if v is not None and k != "history"]

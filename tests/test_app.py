@@ -67,6 +67,12 @@ def test_every_yaml_composes_and_instantiates(compose_cfg, group, name, tmp_path
         assert cfg.task.name == name and name in known_tasks()
     elif group == "paths":
         assert OmegaConf.select(cfg, "paths.data_dir")
+    elif group == "real":
+        # A real-frame set: a data source, its metrics protocol and reference rows (fcndepth/tasks/real_frames.py).
+        cfg.real.data.root = str(tmp_path)
+        assert _instantiate_node(cfg, "real.data", tmp_path) is not None
+        assert _instantiate_node(cfg, "real.metrics", tmp_path) is not None
+        assert list(cfg.real.references)
     else:
         built = _instantiate_node(cfg, group, tmp_path)
         assert built is not None, f"conf/{group}/{name}.yaml has no _target_"

@@ -20,6 +20,7 @@ from fcndepth.checkpoint import load_checkpoint, load_model
 from fcndepth.device import choose_precision, resolve_device
 from fcndepth.errors import CheckpointError, ConfigError, DataError
 from fcndepth.eval.figures import qualitative_grid, training_curves
+from fcndepth.eval.groups import group_means
 from fcndepth.eval.metrics import METRIC_NAMES
 from fcndepth.eval.report import write_report
 from fcndepth.eval.tables import to_csv
@@ -37,6 +38,7 @@ from fcndepth.flow.normalize import FlowNormalization
 from fcndepth.inference import prepare_model
 from fcndepth.io.atomic import write_json_atomic, write_text_atomic
 from fcndepth.tasks import output_dir
+from fcndepth.tasks.real_frames import evaluate_real_frames
 
 log = logging.getLogger(__name__)
 
@@ -131,17 +133,53 @@ def evaluate_checkpoint(
         "precision": f"{precision} on {device}",
     }
     figures = _figures(out, examples, meta, ckpt, name)
+    by_kind = _by_kind(dataset, records, evaluator)
+    real = evaluate_real_frames(cfg, model, meta, flow_backend, device, precision, out, bool(opts.progress))
+    extra = {}
+    if by_kind:
+        extra["by_kind"] = ("Car and drone sequences", by_kind, f"Table: the results above split by trajectory kind "
+                                            f"(mean over each kind's images). Protocol: {evaluator.describe()}.")
+    if real is not None:
+        extra["real"] = ("Real frames", real.results, real.caption)
+        records += real.records
+        if real.figure is not None:
+            figures["Qualitative results on real frames (RGB / prediction / LiDAR / error)"] = real.figure
     report = write_report(out, f"{name} on {source.describe()}", results, evaluator.describe(), facts,
-                          list(refs), figures, training)
-    columns = ["model", "name", "n_pixels", "scale", *METRIC_NAMES]
-    write_text_atomic(out / "records.csv", to_csv(records, columns))
+                          list(refs), figures, training, extra_tables=extra)
+    columns = ["model", "split", "name", "n_pixels", "scale", *METRIC_NAMES]
+    write_text_atomic(out / "records.csv", to_csv([{"split": split, **r} for r in records], columns))
     summary = {"model": name, "checkpoint": str(ckpt), "split": split, "protocol": evaluator.protocol(),
                "metrics": results, "columns": list(results), "references": list(refs), "facts": facts,
                "seconds": time.perf_counter() - t0}
+    if by_kind:
+        summary["by_kind"] = by_kind
+    if real is not None:
+        summary["real"] = {"metrics": real.results, "facts": real.facts, "caption": real.caption}
     write_json_atomic(out / "metrics.json", summary)
     _print_table(results)
+    if real is not None:
+        print("real frames:")
+        _print_table(real.results)
     print(f"report: {report}")
     return {**summary, "report": str(report), "objective": results[name]["delta1"]}
+
+
+def _by_kind(dataset: Any, records: list[dict[str, Any]], evaluator: Any) -> dict[str, dict[str, float]]:
+    """Return ``{"<model> (<kind>)": metrics}`` where the data knows each frame's trajectory kind (virtual city)
+    and holds more than one kind; {} otherwise, or under pooled averaging (the records cannot give it)."""
+    kind_of = getattr(dataset, "kind_of", None)
+    if kind_of is None or getattr(evaluator, "averaging", "per_image") != "per_image":
+        return {}
+    out: dict[str, dict[str, float]] = {}
+    models = list(dict.fromkeys(r["model"] for r in records))
+    kinds = {kind_of(r["name"]) for r in records} - {None}
+    if len(kinds) < 2:
+        return {}
+    for model in models:
+        groups = group_means([r for r in records if r["model"] == model], kind_of, METRIC_NAMES)
+        for kind in sorted(groups):
+            out[f"{model} ({kind})"] = groups[kind]
+    return out
 
 
 def _figures(out: Path, examples: ExampleCollector, meta: dict[str, Any], ckpt: Path, name: str) -> dict[str, Path]:

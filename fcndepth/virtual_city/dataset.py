@@ -11,6 +11,7 @@ Depth is camera z in metres; ``valid`` is False on sky and beyond ``max_depth_m`
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -83,6 +84,7 @@ class VirtualCityDataset(Dataset):
         self.seq_dirs = [self.folder / split / f"{i:04d}" for i in range(sequences)]
         self.frames_per_sequence = int(frames_per_sequence)
         self._calib: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._kinds: dict[int, str] = {}
 
     def __len__(self) -> int:
         return len(self.seq_dirs) * self.frames_per_sequence
@@ -99,6 +101,25 @@ class VirtualCityDataset(Dataset):
 
     def __getitem__(self, index: int) -> dict:
         return self.load(index)
+
+    def kind_of(self, name: str) -> str | None:
+        """Return the trajectory kind (``car`` or ``drone``) of the item called ``name`` (``split/ssss/ffffff``).
+
+        It is read from the sequence's ``meta.json``; None for a name of another split or form.
+        """
+        parts = str(name).split("/")
+        if len(parts) != 3 or parts[0] != self.split or not parts[1].isdigit():
+            return None
+        s = int(parts[1])
+        if not 0 <= s < len(self.seq_dirs):
+            return None
+        if s not in self._kinds:
+            path = self.seq_dirs[s] / "meta.json"
+            try:
+                self._kinds[s] = str(json.loads(path.read_text())["trajectory"]["kind"])
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                raise DataError(f"{path}: cannot read the trajectory kind ({exc})") from exc
+        return self._kinds[s]
 
     def load(self, index: int, fields: frozenset[str] = ALL_FIELDS) -> dict:
         """Return item ``index`` with the optional parts in ``fields`` (default: all of :data:`OPTIONAL_FIELDS`).

@@ -94,6 +94,14 @@ class TestContract:
         assert prepared.folder.parent == prepared.root and (prepared.folder / COMPLETE).is_file()
         assert (prepared.folder / "contact_sheet.png").is_file()
 
+    def test_kind_of_reads_the_trajectory(self, prepared):
+        train = prepared.dataset("train")
+        name = train[1]["name"]
+        kind = plan_sequence(prepared.generator, "train", 0).trajectory.kind
+        assert train.kind_of(name) == kind in ("car", "drone")
+        assert train.kind_of("val/0000/000001") is None and train.kind_of("000001") is None
+        assert train.kind_of("train/0007/000001") is None  # no such sequence
+
     def test_splits_come_from_different_cities(self, prepared):
         seeds = {s: plan_sequence(prepared.generator, s, 0).world.seed for s in prepared.splits}
         assert len(set(seeds.values())) == len(seeds)
