@@ -21,6 +21,11 @@ The formulas and the protocol follow monodepth2's ``evaluate_depth.py`` (Godard 
    delta_k = fraction with max(pred / gt, gt / pred) < 1.25^k.
 6. ``per_image`` averaging (the default, monodepth2's) computes every metric per image and averages over
    images with at least one counted pixel; ``pooled`` computes them once over all counted pixels of the set.
+7. The depth-boundary errors ``dbe_acc`` and ``dbe_comp`` (iBims-1, px, :mod:`fcndepth.eval.boundaries`) are
+   computed per image inside the crop at the ground-truth resolution, from the prediction after steps 1, 3
+   and 4 (resized, median-scaled, clamped), where the ground truth is dense (valid share of the crop ≥
+   ``boundary_min_valid``) and has an edge; elsewhere they are NaN and left out of the mean, whose image
+   count is ``n_boundary_images``. ``pooled`` pools their edge pixels over the images.
 
 Everything is computed in float64.
 """
@@ -29,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -37,8 +42,22 @@ import torch
 
 from fcndepth.checks import check_shape
 from fcndepth.errors import ConfigError, DataError, ShapeError
+from fcndepth.eval.boundaries import (
+    MIN_VALID,
+    THETA_PX,
+    EdgeMap,
+    boundary_errors,
+    boundary_sums,
+    check_boundary_options,
+    edge_map,
+)
 
-METRIC_NAMES = ("abs_rel", "sq_rel", "rmse", "rmse_log", "log10", "si_log", "delta1", "delta2", "delta3")
+# The pixel metrics follow from per-image sums, the depth-boundary errors from edge maps (NaN on sparse ground
+# truth). METRIC_NAMES, the one list every table and records file uses, appends the latter, so the columns
+# that existed keep their places.
+PIXEL_METRIC_NAMES = ("abs_rel", "sq_rel", "rmse", "rmse_log", "log10", "si_log", "delta1", "delta2", "delta3")
+BOUNDARY_METRIC_NAMES = ("dbe_acc", "dbe_comp")
+METRIC_NAMES = PIXEL_METRIC_NAMES + BOUNDARY_METRIC_NAMES
 HIGHER_IS_BETTER = {name: name.startswith("delta") for name in METRIC_NAMES}
 METRIC_LABELS = {
     "abs_rel": "Abs. relative difference",
@@ -50,6 +69,8 @@ METRIC_LABELS = {
     "delta1": "δ < 1.25",
     "delta2": "δ < 1.25²",
     "delta3": "δ < 1.25³",
+    "dbe_acc": "Depth boundary error, accuracy (px)",
+    "dbe_comp": "Depth boundary error, completeness (px)",
 }
 CROPS = {
     "none": None,
@@ -125,6 +146,13 @@ def _check_range(min_depth_m: float, max_depth_m: float) -> tuple[float, float]:
     return lo, hi
 
 
+def _float64(x: torch.Tensor) -> np.ndarray:
+    """Return a tensor's values as a float64 numpy array (a bf16 tensor via float32, exactly)."""
+    x = x.detach().cpu()
+    # numpy's cast, not torch's .double(): on a busy machine torch's threaded cast of a frame costs milliseconds.
+    return (x if x.dtype in (torch.float32, torch.float64) else x.float()).numpy().astype(np.float64)
+
+
 def _bilinear_axis(n_in: int, n_out: int, index: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Return the two source indices and the weight of the second along one axis of a bilinear resize.
 
@@ -172,6 +200,9 @@ class CountedPixels:
         image, y, x: (N,) their image, row and column.
         counts: pixels counted per image (B ints); each image's pixels are one contiguous segment.
         gt: (N,) float64 depth; log_gt: its natural log.
+        edge_maps: the ground truth's boundary :class:`~fcndepth.eval.boundaries.EdgeMap` per image inside the
+            crop (None where sparse), extracted under ``edge_min_valid``; None when not extracted
+            (:meth:`DepthEvaluator.count` extracts them).
     """
 
     shape: tuple[int, int, int]
@@ -183,6 +214,8 @@ class CountedPixels:
     counts: list[int]
     gt: np.ndarray
     log_gt: np.ndarray
+    edge_maps: tuple[EdgeMap | None, ...] | None = None
+    edge_min_valid: float = math.nan
 
 
 def counted_pixels(
@@ -257,7 +290,7 @@ def error_sums(
         raise ShapeError(f"metrics counted: gathered under {counted.protocol}, asked for {(lo, hi, crop)}")
     b, height, width = counted.shape
     check_shape(pred, [b, 1, "h", "w"], "metrics pred")
-    values = pred.detach().cpu().double().numpy()
+    values = _float64(pred)
     if not np.isfinite(values).all():
         raise ShapeError("metrics pred: predictions contain NaN or infinity")
     if values.shape[-2:] != (height, width):
@@ -301,7 +334,7 @@ def error_sums(
 
 
 def metrics_from_sums(sums: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """Return every metric of ``METRIC_NAMES`` from sums (any shape; NaN where ``n`` is 0)."""
+    """Return every metric of ``PIXEL_METRIC_NAMES`` from sums (any shape; NaN where ``n`` is 0)."""
     n = sums["n"]
     nan = torch.full_like(n, float("nan"))
     n_safe = torch.where(n > 0, n, torch.ones_like(n))
@@ -322,6 +355,60 @@ def metrics_from_sums(sums: Mapping[str, torch.Tensor]) -> dict[str, torch.Tenso
     return out
 
 
+def ground_truth_edges(gt: torch.Tensor, valid: torch.Tensor, min_depth_m: float, max_depth_m: float, crop: str,
+                       min_valid: float = MIN_VALID) -> tuple[EdgeMap | None, ...]:
+    """Return the ground truth's boundary edge map per image, inside the crop (None where it is sparse).
+
+    Raises:
+        ShapeError: on mismatched shapes or a non-bool ``valid``.
+        ConfigError: on an unknown crop.
+    """
+    check_shape(gt, ["B", 1, "H", "W"], "metrics gt")
+    check_shape(valid, list(gt.shape), "metrics valid")
+    if valid.dtype != torch.bool:
+        raise ShapeError(f"metrics valid: expected a bool mask, got dtype {valid.dtype}")
+    r0, r1, c0, c1 = crop_box(gt.shape[-2], gt.shape[-1], crop)
+    depth = _float64(gt[:, 0, r0:r1, c0:c1])
+    mask = valid[:, 0, r0:r1, c0:c1].cpu().numpy()
+    return tuple(edge_map(d, m, min_depth_m, max_depth_m, min_valid) for d, m in zip(depth, mask))
+
+
+def boundary_error_sums(
+    pred: torch.Tensor,
+    counted: CountedPixels,
+    scale: torch.Tensor,
+    edge_maps: Sequence[EdgeMap | None],
+    theta_px: float = THETA_PX,
+) -> np.ndarray:
+    """Return the per-image boundary chamfer sums, float64 (B, 4) (:func:`fcndepth.eval.boundaries.boundary_sums`).
+
+    Args:
+        pred: (B, 1, h, w) predicted depth in metres, finite (:func:`error_sums` checks it first); resized
+            bilinearly to the ground truth's H×W (inside the crop, as step 1), times ``scale``, clamped.
+        counted: the batch's :func:`counted_pixels` (its shape and protocol).
+        scale: (B,) the median-scaling ratios of :func:`error_sums` (ones without median scaling).
+        edge_maps: :func:`ground_truth_edges` of the batch under the same protocol.
+        theta_px: the truncation θ.
+    """
+    lo, hi, crop = counted.protocol
+    b, height, width = counted.shape
+    r0, r1, c0, c1 = crop_box(height, width, crop)
+    values = _float64(pred)
+    same_size = values.shape[-2:] == (height, width)
+    if not same_size:
+        y, x = (g.reshape(-1) for g in np.mgrid[r0:r1, c0:c1])
+    sums = np.zeros((b, 4))
+    for i, gt_edges in enumerate(edge_maps):
+        if gt_edges is None or not gt_edges.edges.any():
+            continue  # sparse or edgeless ground truth: no Canny on the prediction
+        if same_size:
+            p = values[i, 0, r0:r1, c0:c1]
+        else:
+            p = sample_bilinear(values[i:i + 1], (height, width), np.zeros_like(y), y, x).reshape(r1 - r0, c1 - c0)
+        sums[i] = boundary_sums(p * float(scale[i]), gt_edges, lo, hi, theta_px)
+    return sums
+
+
 def depth_metrics(
     pred: torch.Tensor,
     gt: torch.Tensor,
@@ -330,13 +417,23 @@ def depth_metrics(
     max_depth_m: float = 80.0,
     crop: str = "none",
     median_scaling: bool = False,
+    boundary_theta_px: float = THETA_PX,
+    boundary_min_valid: float = MIN_VALID,
 ) -> dict[str, torch.Tensor]:
-    """Return per-image metrics: ``METRIC_NAMES`` plus ``n_pixels`` and ``scale``, each a float64 (B,) tensor.
+    """Return per-image metrics: ``METRIC_NAMES``, ``n_pixels``, ``scale``, ``n_edge_px``, each float64 (B,).
 
-    Arguments as :func:`error_sums`. Images without a counted pixel get NaN metrics and ``n_pixels`` 0.
+    Arguments as :func:`error_sums` and :class:`DepthEvaluator`. Images without a counted pixel get NaN pixel
+    metrics and ``n_pixels`` 0; images with sparse or edgeless ground truth NaN boundary errors and
+    ``n_edge_px`` (ground-truth edge pixels) 0.
     """
-    sums = error_sums(pred, gt, valid, min_depth_m, max_depth_m, crop, median_scaling)
-    return {**metrics_from_sums(sums), "n_pixels": sums["n"], "scale": sums["scale"]}
+    theta, share = check_boundary_options(boundary_theta_px, boundary_min_valid)
+    counted = counted_pixels(gt, valid, min_depth_m, max_depth_m, crop)
+    sums = error_sums(pred, gt, valid, min_depth_m, max_depth_m, crop, median_scaling, counted=counted)
+    edges = ground_truth_edges(gt, valid, counted.protocol[0], counted.protocol[1], crop, share)
+    dbe = boundary_error_sums(pred, counted, sums["scale"], edges, theta)
+    acc, comp = boundary_errors(dbe, theta)
+    return {**metrics_from_sums(sums), "dbe_acc": torch.from_numpy(acc), "dbe_comp": torch.from_numpy(comp),
+            "n_pixels": sums["n"], "scale": sums["scale"], "n_edge_px": torch.from_numpy(dbe[:, 3].copy())}
 
 
 class DepthEvaluator:
@@ -348,9 +445,12 @@ class DepthEvaluator:
         crop: ``none``, ``garg``, ``eigen`` or ``bottom_half``.
         median_scaling: rescale each prediction by median(gt) / median(pred) (for scale-ambiguous models).
         averaging: ``per_image`` (mean of per-image metrics, monodepth2) or ``pooled`` (over all pixels).
+        boundary_theta_px: the truncation θ of the depth-boundary errors (iBims-1: 10 px).
+        boundary_min_valid: the valid share of the crop from which the ground truth is dense enough for the
+            depth-boundary errors (KITTI LiDAR, about 4 %, is not: NaN there).
 
     Raises:
-        ConfigError: on an unknown crop or averaging, or an empty depth range.
+        ConfigError: on an unknown crop or averaging, an empty depth range, θ ≤ 0 or a share outside (0, 1].
 
     Example:
         >>> ev = DepthEvaluator(max_depth_m=80.0)
@@ -367,8 +467,12 @@ class DepthEvaluator:
         crop: str = "none",
         median_scaling: bool = False,
         averaging: str = "per_image",
+        boundary_theta_px: float = THETA_PX,
+        boundary_min_valid: float = MIN_VALID,
     ) -> None:
         self.min_depth_m, self.max_depth_m = _check_range(min_depth_m, max_depth_m)
+        self.boundary_theta_px, self.boundary_min_valid = check_boundary_options(boundary_theta_px,
+                                                                                 boundary_min_valid)
         if crop not in CROPS:
             raise ConfigError(f"metrics.crop: unknown {crop!r}; known: {', '.join(CROPS)}")
         if averaging not in AVERAGING:
@@ -382,13 +486,16 @@ class DepthEvaluator:
         """Forget every image seen so far."""
         self.records: list[dict[str, Any]] = []
         self._sums: list[dict[str, torch.Tensor]] = []
+        self._edge_sums: list[np.ndarray] = []
 
     def count(self, gt: torch.Tensor, valid: torch.Tensor) -> CountedPixels:
-        """Return the batch's counted ground-truth pixels under this evaluator's protocol (for :meth:`update`).
+        """Return the batch's counted ground-truth pixels and edge maps under this protocol (for :meth:`update`).
 
         Evaluators with the same depth range and crop can share one (a sweep gathers each batch once).
         """
-        return counted_pixels(gt, valid, self.min_depth_m, self.max_depth_m, self.crop)
+        counted = counted_pixels(gt, valid, self.min_depth_m, self.max_depth_m, self.crop)
+        edges = ground_truth_edges(gt, valid, self.min_depth_m, self.max_depth_m, self.crop, self.boundary_min_valid)
+        return replace(counted, edge_maps=edges, edge_min_valid=self.boundary_min_valid)
 
     def update(
         self,
@@ -399,6 +506,9 @@ class DepthEvaluator:
         counted: CountedPixels | None = None,
     ) -> list[dict[str, Any]]:
         """Add a batch; return its per-image records (also appended to ``records``).
+
+        A record holds ``name``, ``n_pixels``, ``scale``, ``n_edge_px`` (ground-truth edge pixels; 0 where the
+        boundary errors are NaN) and every metric of ``METRIC_NAMES``.
 
         Args:
             pred: (B, 1, h, w) predicted depth in metres (resized to gt's size where it differs).
@@ -420,17 +530,28 @@ class DepthEvaluator:
         if counted is not None and counted.shape != (b, *gt.shape[-2:]):
             raise ShapeError(f"metrics counted: gathered for a batch of shape {counted.shape}, got gt "
                              f"{tuple(gt.shape)}")
+        if counted is None:
+            counted = self.count(gt, valid)
         sums = error_sums(pred, gt, valid, self.min_depth_m, self.max_depth_m, self.crop, self.median_scaling,
                           counted=counted)
+        edges = counted.edge_maps
+        if edges is None or counted.edge_min_valid != self.boundary_min_valid:
+            edges = ground_truth_edges(gt, valid, self.min_depth_m, self.max_depth_m, self.crop,
+                                       self.boundary_min_valid)
+        edge_sums = boundary_error_sums(pred, counted, sums["scale"], edges, self.boundary_theta_px)
         per_image = {k: v.tolist() for k, v in metrics_from_sums(sums).items()}
+        per_image["dbe_acc"], per_image["dbe_comp"] = (v.tolist() for v in
+                                                       boundary_errors(edge_sums, self.boundary_theta_px))
         counts, scales = sums["n"].tolist(), sums["scale"].tolist()
         kept = torch.stack([sums[k] for k in _SUM_KEYS], 1).cpu()
         new = []
         for i, name in enumerate(names):
-            rec: dict[str, Any] = {"name": str(name), "n_pixels": int(counts[i]), "scale": float(scales[i])}
+            rec: dict[str, Any] = {"name": str(name), "n_pixels": int(counts[i]), "scale": float(scales[i]),
+                                   "n_edge_px": int(edge_sums[i, 3])}
             rec.update({k: float(per_image[k][i]) for k in METRIC_NAMES})
             new.append(rec)
             self._sums.append({k: kept[i, j] for j, k in enumerate(_SUM_KEYS)})
+            self._edge_sums.append(edge_sums[i])
         self.records.extend(new)
         return new
 
@@ -444,8 +565,16 @@ class DepthEvaluator:
         """Return the number of counted pixels over every image."""
         return sum(r["n_pixels"] for r in self.records)
 
+    @property
+    def n_boundary_images(self) -> int:
+        """Return the number of images whose depth-boundary errors count (dense ground truth with an edge)."""
+        return sum(1 for r in self.records if r["n_edge_px"] > 0)
+
     def compute(self) -> dict[str, float]:
         """Return each metric of ``METRIC_NAMES`` over every image seen, averaged as configured.
+
+        The pixel metrics average over the ``n_images`` images with a counted pixel, the boundary errors over
+        the ``n_boundary_images`` images where they are defined (NaN if there is none, e.g. on KITTI LiDAR).
 
         Raises:
             DataError: if no image had a counted pixel (the message gives the protocol).
@@ -455,11 +584,17 @@ class DepthEvaluator:
                 f"metrics: no ground-truth pixel counted in {len(self.records)} images under {self.describe()}"
             )
         if self.averaging == "per_image":
-            return {
-                k: sum(r[k] for r in self.records if r["n_pixels"] > 0) / self.n_images for k in METRIC_NAMES
-            }
-        total = {k: torch.stack([s[k] for s in self._sums]).sum() for k in _SUM_KEYS}
-        return {k: float(v) for k, v in metrics_from_sums(total).items()}
+            out = {k: sum(r[k] for r in self.records if r["n_pixels"] > 0) / self.n_images
+                   for k in PIXEL_METRIC_NAMES}
+            n_edges = self.n_boundary_images
+            out.update({k: sum(r[k] for r in self.records if r["n_edge_px"] > 0) / n_edges if n_edges else math.nan
+                        for k in BOUNDARY_METRIC_NAMES})
+        else:
+            total = {k: torch.stack([s[k] for s in self._sums]).sum() for k in _SUM_KEYS}
+            out = {k: float(v) for k, v in metrics_from_sums(total).items()}
+            acc, comp = boundary_errors(np.sum(self._edge_sums, axis=0), self.boundary_theta_px)
+            out.update(dbe_acc=float(acc), dbe_comp=float(comp))
+        return {k: out[k] for k in METRIC_NAMES}
 
     def protocol(self) -> dict[str, Any]:
         """Return the options that change the numbers (echoed in every table caption)."""
@@ -470,6 +605,9 @@ class DepthEvaluator:
             "median_scaling": self.median_scaling,
             "averaging": self.averaging,
             "resize": "bilinear prediction -> ground-truth size",
+            "boundary_theta_px": self.boundary_theta_px,
+            "boundary_min_valid": self.boundary_min_valid,
+            "boundary_edges": "Canny sigma sqrt(2) px, thresholds 0.15/0.3, on min-max normalised log depth",
         }
 
     def describe(self) -> str:
@@ -477,5 +615,7 @@ class DepthEvaluator:
         return (
             f"depth {self.min_depth_m:g}-{self.max_depth_m:g} m, {CROP_LABELS[self.crop]}, "
             f"{'median scaling' if self.median_scaling else 'no median scaling'}, "
-            f"{'mean over images' if self.averaging == 'per_image' else 'pooled over pixels'}"
+            f"{'mean over images' if self.averaging == 'per_image' else 'pooled over pixels'}, "
+            # ASCII: the caption also goes into LaTeX tables.
+            f"boundary errors theta {self.boundary_theta_px:g} px where >= {self.boundary_min_valid:.0%} valid"
         )

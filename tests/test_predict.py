@@ -25,7 +25,7 @@ from fcndepth.checkpoint import load_model
 from fcndepth.data.folder import default_intrinsics
 from fcndepth.depth_outputs import ObstacleRegion, colorize_depth, colour_bar, contact_sheet, depth_norm
 from fcndepth.errors import CheckpointError, ConfigError, DataError, ShapeError
-from fcndepth.eval.metrics import METRIC_NAMES
+from fcndepth.eval.metrics import BOUNDARY_METRIC_NAMES, PIXEL_METRIC_NAMES
 from fcndepth.flow.normalize import FlowNormalization
 from fcndepth.inference import predict_depth
 from fcndepth.io.png import read_depth_png, read_rgb, write_rgb
@@ -287,7 +287,9 @@ def test_evaluate_a_virtual_city_model_on_a_kitti_layout_tree(compose_cfg, tmp_p
     # median_depth needs a training split, which kitti_eigen has not: the model and ground_plane remain.
     assert metrics["columns"] == ["fcn_flow_small", "ground_plane"]
     for column in metrics["columns"]:
-        assert all(math.isfinite(metrics["metrics"][column][m]) for m in METRIC_NAMES)
+        assert all(math.isfinite(metrics["metrics"][column][m]) for m in PIXEL_METRIC_NAMES)
+        # Depth-boundary errors need dense ground truth: on LiDAR they are undefined.
+        assert all(math.isnan(metrics["metrics"][column][m]) for m in BOUNDARY_METRIC_NAMES)
     report = (out / "report.md").read_text()
     assert "depth 0.001-80 m" in report and "Garg" in report and "sparse LiDAR (camera_z)" in report
     records = list(csv.DictReader((out / "records.csv").open()))

@@ -33,7 +33,7 @@ def test_report_table_is_laid_out_like_the_paper(tmp_path):
     assert "median_depth = the training set's median depth everywhere" in text
     assert "- **epochs**: 3" in text and "hidden" not in text
     rows = list(csv.DictReader((tmp_path / "results.csv").open()))
-    assert [r["metric"].split(" (")[0] for r in rows][-3:] == ["δ < 1.25", "δ < 1.25²", "δ < 1.25³"]
+    assert [r["metric"].split(" (")[0] for r in rows][6:9] == ["δ < 1.25", "δ < 1.25²", "δ < 1.25³"]
     assert float(rows[0]["fcn_flow"]) == pytest.approx(0.1)
     table = json.loads((tmp_path / "results.json").read_text())
     assert table["columns"] == ["metric", "fcn_flow", "median_depth"] and "protocol" in table["caption"]

@@ -129,6 +129,7 @@ def evaluate_checkpoint(
         "data folder": str(folder),
         "split": split,
         "n_images": evaluator.n_images,
+        "n_images_dbe": evaluator.n_boundary_images,
         "flow": repr(flow_backend) if flow_backend is not None else None,
         "precision": f"{precision} on {device}",
     }
@@ -146,7 +147,7 @@ def evaluate_checkpoint(
             figures["Qualitative results on real frames (RGB / prediction / LiDAR / error)"] = real.figure
     report = write_report(out, f"{name} on {source.describe()}", results, evaluator.describe(), facts,
                           list(refs), figures, training, extra_tables=extra)
-    columns = ["model", "split", "name", "n_pixels", "scale", *METRIC_NAMES]
+    columns = ["model", "split", "name", "n_pixels", "n_edge_px", "scale", *METRIC_NAMES]
     write_text_atomic(out / "records.csv", to_csv([{"split": split, **r} for r in records], columns))
     summary = {"model": name, "checkpoint": str(ckpt), "split": split, "protocol": evaluator.protocol(),
                "metrics": results, "columns": list(results), "references": list(refs), "facts": facts,

@@ -15,8 +15,10 @@ from omegaconf import OmegaConf
 
 from fcndepth.errors import ConfigError, DataError, ShapeError
 from fcndepth.eval.metrics import (
+    BOUNDARY_METRIC_NAMES,
     HIGHER_IS_BETTER,
     METRIC_NAMES,
+    PIXEL_METRIC_NAMES,
     DepthEvaluator,
     crop_mask,
     depth_metrics,
@@ -75,7 +77,7 @@ def ref_evaluate(preds, gts, valids, min_depth, max_depth, crop, median_scaling,
         pooled_p.append(p)
         pooled_g.append(g)
     if averaging == "per_image":
-        out = {k: np.mean([e[k] for e in per_image]) for k in METRIC_NAMES}
+        out = {k: np.mean([e[k] for e in per_image]) for k in PIXEL_METRIC_NAMES}
     else:
         out = ref_errors(np.concatenate(pooled_g), np.concatenate(pooled_p))
     return out, per_image, ratios
@@ -113,10 +115,10 @@ class TestAgainstReference:
         ev.update(tp[2:], tg[2:], tv[2:], ["c"])
         got = ev.compute()
         assert list(got) == list(METRIC_NAMES)
-        for k in METRIC_NAMES:
+        for k in PIXEL_METRIC_NAMES:
             assert got[k] == pytest.approx(expected[k], rel=1e-9, abs=1e-12), k
         for rec, ref in zip(ev.records, per_image):
-            for k in METRIC_NAMES:
+            for k in PIXEL_METRIC_NAMES:
                 assert rec[k] == pytest.approx(ref[k], rel=1e-9, abs=1e-12), (rec["name"], k)
         if median_scaling:
             assert [r["scale"] for r in ev.records] == pytest.approx(ratios, rel=1e-12)
@@ -133,7 +135,7 @@ class TestAgainstReference:
         assert all(r["n_pixels"] > 0 for r in got)
         ev = DepthEvaluator(0.7, max_depth)
         ev.update(tp, tg, tv)
-        for k in METRIC_NAMES:
+        for k in PIXEL_METRIC_NAMES:
             assert ev.compute()[k] == pytest.approx(expected[k], rel=1e-9)
 
 
@@ -224,10 +226,14 @@ class TestHandMade:
 class TestApi:
     def test_names_and_directions(self) -> None:
         assert METRIC_NAMES == ("abs_rel", "sq_rel", "rmse", "rmse_log", "log10", "si_log",
-                                "delta1", "delta2", "delta3")
+                                "delta1", "delta2", "delta3", "dbe_acc", "dbe_comp")
+        assert METRIC_NAMES == PIXEL_METRIC_NAMES + BOUNDARY_METRIC_NAMES
         assert [k for k in METRIC_NAMES if HIGHER_IS_BETTER[k]] == ["delta1", "delta2", "delta3"]
         assert metric_label("delta1") == "δ < 1.25 (higher is better)"
         assert metric_label("rmse").endswith("(lower is better)")
+        assert metric_label("dbe_acc") == "Depth boundary error, accuracy (px) (lower is better)"
+        assert metric_label("dbe_comp").endswith("(lower is better)")
+        assert [r["metric"] for r in metric_rows({"m": {}})] == [metric_label(n) for n in METRIC_NAMES]
         rows = metric_rows({"fcn_flow": {"rmse": 3.0}, "median_depth": {"rmse": 9.0}}, ["rmse"])
         assert rows == [{"metric": metric_label("rmse"), "fcn_flow": 3.0, "median_depth": 9.0}]
 
@@ -236,7 +242,9 @@ class TestApi:
         p = ev.protocol()
         assert (p["min_depth_m"], p["max_depth_m"], p["crop"], p["median_scaling"], p["averaging"]) == (
             1e-3, 80.0, "garg", True, "pooled")
-        assert ev.describe() == "depth 0.001-80 m, Garg crop, median scaling, pooled over pixels"
+        assert (p["boundary_theta_px"], p["boundary_min_valid"]) == (10.0, 0.5)
+        assert ev.describe() == ("depth 0.001-80 m, Garg crop, median scaling, pooled over pixels, "
+                                 "boundary errors theta 10 px where >= 50% valid")
 
     def test_errors(self) -> None:
         gt = torch.full((2, 1, 4, 4), 10.0)
