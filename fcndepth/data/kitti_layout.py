@@ -22,11 +22,10 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from PIL import Image
-
 from fcndepth.data.calib import CAM_TO_CAM, VELO_TO_CAM, CameraCalibration
 from fcndepth.data.splits import SplitEntry
 from fcndepth.errors import DataError
+from fcndepth.io.png import image_size
 
 ANNOTATED_SUBSETS = ("train", "val", "")
 
@@ -127,13 +126,7 @@ def check_image_size(path: Path, calib: CameraCalibration) -> None:
 
     Reads only the PNG header.
     """
-    try:
-        with Image.open(path) as img:
-            width, height = img.size
-    except FileNotFoundError as exc:
-        raise DataError(f"missing image file {path}") from exc
-    except OSError as exc:
-        raise DataError(f"cannot read image {path} (corrupt or truncated?): {exc}") from exc
+    height, width = image_size(path)
     if (height, width) != (calib.height, calib.width):
         raise DataError(
             f"{path}: image is {width}x{height}, but S_rect_0{calib.camera} in {calib.cam_to_cam_path} "

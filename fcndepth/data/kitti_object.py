@@ -26,7 +26,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from PIL import Image
 from torch.utils.data import Dataset
 
 from fcndepth.data.calib import CameraCalibration
@@ -35,7 +34,7 @@ from fcndepth.data.kitti_raw import GT_RESOLUTIONS
 from fcndepth.data.lidar import project_to_depth, read_velodyne_bin, velo_to_image_matrix
 from fcndepth.errors import ConfigError, DataError
 from fcndepth.io.kitti_text import ObjectLabel, calib_matrix, read_kitti_calib, read_object_labels
-from fcndepth.io.png import read_rgb
+from fcndepth.io.png import image_size, read_rgb
 
 REQUIRED_FOLDERS = ("image_2", "velodyne", "calib")
 MIN_DEPTH_M = 1e-3
@@ -62,22 +61,6 @@ def read_object_calibration(path: Path, height: int, width: int) -> CameraCalibr
         width=width,
         cam_to_cam_path=Path(path),
     )
-
-
-def image_size(path: Path) -> tuple[int, int]:
-    """Return the (height, width) of the image at ``path`` from its header.
-
-    Raises:
-        DataError: naming the file if it is missing or unreadable.
-    """
-    try:
-        with Image.open(path) as img:
-            width, height = img.size
-    except FileNotFoundError as exc:
-        raise DataError(f"missing image file {path}") from exc
-    except OSError as exc:
-        raise DataError(f"cannot read image {path} (corrupt or truncated?): {exc}") from exc
-    return height, width
 
 
 def _stem(frame: str | int) -> str:

@@ -109,3 +109,19 @@ def read_depth_png(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     valid = raw > 0
     depth = (raw / KITTI_DEPTH_SCALE).astype(np.float32)
     return depth, valid
+
+
+def image_size(path: str | os.PathLike) -> tuple[int, int]:
+    """Return the (height, width) of the image at ``path`` from its header.
+
+    Raises:
+        DataError: naming the file if it is missing or unreadable.
+    """
+    try:
+        with Image.open(path) as img:
+            width, height = img.size
+    except FileNotFoundError as exc:
+        raise DataError(f"missing image file {path}") from exc
+    except OSError as exc:
+        raise DataError(f"cannot read image {path} (corrupt or truncated?): {exc}") from exc
+    return height, width
