@@ -12,6 +12,11 @@ K so that a network trained at one focal length reads another camera's frames co
   ``(log z - log min_depth_m) / (log max_depth_m - log min_depth_m)`` clipped to [0, 1] (1 above the horizon).
   It is a feature, not an answer: the network learns where the road is not flat or not there.
 
+:func:`ground_prior_score` turns the same flat-ground depth (capped at ``far_m`` at and above the horizon) into
+the score the depth head maps to it, so that a network can predict a residual over the flat road: at
+initialisation (last layer near zero) it then predicts the flat road, and training only has to learn where the
+world is not a flat road.
+
 Where no K is given (an exported graph's single input, a benchmark) the KITTI-like default of
 :func:`kitti_like_intrinsics` is used.
 """
@@ -56,7 +61,7 @@ def camera_channels(
     Example:
         >>> K = torch.tensor([[[10.0, 0, 2], [0, 10.0, 1], [0, 0, 1]]])
         >>> c = camera_channels(K, 1, 4, 5, 1.0, 0.5, 200.0, torch.float32, torch.device("cpu"))
-        >>> c[0, 1, 3, 0].item()  # ray_y of the bottom row: (3 - 1) / 10
+        >>> round(c[0, 1, 3, 0].item(), 6)  # ray_y of the bottom row: (3 - 1) / 10
         0.2
     """
     if K is None:
@@ -73,6 +78,41 @@ def camera_channels(
     ground_m = camera_height_m / ray_y.clamp_min(camera_height_m / max_depth_m)
     ground = ((torch.log(ground_m) - log_min) / log_range).clamp(0.0, 1.0)
     return torch.stack([ray_x, ray_y, ground], dim=1).to(dtype)
+
+
+def ground_prior_score(
+    K: torch.Tensor | None,
+    batch: int,
+    height: int,
+    width: int,
+    camera_height_m: float,
+    far_m: float,
+    min_depth_m: float,
+    max_depth_m: float,
+    device: torch.device,
+) -> torch.Tensor:
+    """Return the (B, 1, H, W) float32 head score of the flat-ground depth (``far_m`` at and above the horizon).
+
+    The score ``z`` is the one :class:`~fcndepth.models.layers.LogDepthHead` maps to that depth:
+    ``sigmoid(z) = (log d - log min_depth_m) / (log max_depth_m - log min_depth_m)``, with the share kept
+    inside [1e-4, 1 - 1e-4] so that ``z`` stays finite. TorchScript-compatible, like :func:`camera_channels`.
+
+    Example:
+        >>> K = torch.tensor([[[10.0, 0, 2], [0, 10.0, 1], [0, 0, 1]]])
+        >>> z = ground_prior_score(K, 1, 4, 5, 2.0, 50.0, 1.0, 100.0, torch.device("cpu"))
+        >>> round(float(torch.sigmoid(z[0, 0, 3, 0])), 4)  # row 3: 2 m / 0.2 = 10 m, log 10 / log 100
+        0.5
+    """
+    if K is None:
+        K = kitti_like_intrinsics(height, width, torch.float32).expand(batch, 3, 3)
+    K = K.to(device=device, dtype=torch.float32)
+    fy, cy = K[:, 1, 1].view(-1, 1, 1, 1), K[:, 1, 2].view(-1, 1, 1, 1)
+    v = torch.arange(height, dtype=torch.float32, device=K.device).view(1, 1, height, 1)
+    ray_y = (v - cy) / fy
+    ground_m = camera_height_m / ray_y.clamp_min(camera_height_m / far_m)
+    log_min, log_range = math.log(min_depth_m), math.log(max_depth_m) - math.log(min_depth_m)
+    share = ((torch.log(ground_m) - log_min) / log_range).clamp(1e-4, 1.0 - 1e-4)
+    return (torch.log(share) - torch.log1p(-share)).expand(-1, -1, -1, width)
 
 
 def check_intrinsics(K: torch.Tensor | None, batch: int) -> None:

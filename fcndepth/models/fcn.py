@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 from fcndepth.errors import ConfigError
-from fcndepth.models.camera import CAMERA_CHANNELS, camera_channels, check_intrinsics
+from fcndepth.models.camera import CAMERA_CHANNELS, camera_channels, check_intrinsics, ground_prior_score
 from fcndepth.models.inputs import input_channels
 from fcndepth.models.layers import (
     LogDepthHead,
@@ -50,7 +50,11 @@ class DepthFCN(nn.Module):
         camera_channels: append the three camera-aware channels of :mod:`fcndepth.models.camera` (ray
             coordinates from ``K`` and the depth of a level ground plane) to the input, so that the network
             knows where each pixel looks; ``forward`` then reads ``K`` (a KITTI-like default without it).
-        camera_height_m: the height of the ground plane below the camera in the ``ground`` channel.
+        camera_height_m: the height of the ground plane below the camera in the ``ground`` channel and the
+            prior.
+        ground_prior: predict a residual over the flat road (:func:`fcndepth.models.camera.ground_prior_score`
+            added to the last layer's score), so that the untrained network predicts the flat road; reads ``K``.
+        ground_prior_far_m: the prior's depth at and above the horizon.
         min_depth_m: nearest depth the network can output.
         max_depth_m: farthest depth the network can output.
 
@@ -80,6 +84,8 @@ class DepthFCN(nn.Module):
         max_depth_m: float = 200.0,
         camera_channels: bool = False,
         camera_height_m: float = 1.65,
+        ground_prior: bool = False,
+        ground_prior_far_m: float = 80.0,
     ) -> None:
         super().__init__()
         self.inputs = str(inputs)
@@ -94,6 +100,11 @@ class DepthFCN(nn.Module):
         self.camera_height_m = float(camera_height_m)
         if not self.camera_height_m > 0:
             raise ConfigError(f"model.camera_height_m must be > 0, got {camera_height_m}")
+        self.ground_prior = bool(ground_prior)
+        self.ground_prior_far_m = float(ground_prior_far_m)
+        if self.ground_prior and not self.min_depth_m < self.ground_prior_far_m < self.max_depth_m:
+            raise ConfigError(f"model.ground_prior_far_m must lie inside the depth range ({self.min_depth_m}, "
+                              f"{self.max_depth_m}), got {ground_prior_far_m}")
 
         chans = (self.in_channels + (CAMERA_CHANNELS if self.camera_channels else 0), *self.widths)
         self.enc1, self.enc2, self.enc3, self.enc4, self.enc5 = (
@@ -113,7 +124,8 @@ class DepthFCN(nn.Module):
     def forward(self, x: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:
         """Return (B, 1, H, W) depth in metres for the input ``x`` and intrinsics ``K`` (B, 3, 3).
 
-        ``K`` is read only with ``camera_channels`` (None: the KITTI-like default for the input size).
+        ``K`` is read only with ``camera_channels`` or ``ground_prior`` (None: the KITTI-like default for the
+        input size).
 
         Raises:
             ShapeError: if ``x`` is not (B, in_channels, H, W) float with H and W multiples of 16, or ``K``
@@ -135,19 +147,25 @@ class DepthFCN(nn.Module):
         u2 = self.up2(u1)
         if self.skip:
             u2 = torch.cat([u2, f2], dim=1)
-        return self.head(self.up3(u2))
+        score = self.up3(u2)
+        if self.ground_prior:
+            score = score.float() + ground_prior_score(K, x.shape[0], x.shape[2], x.shape[3], self.camera_height_m,
+                                                       self.ground_prior_far_m, self.min_depth_m, self.max_depth_m,
+                                                       device=x.device)
+        return self.head(score)
 
     def _check(self, x: torch.Tensor, K: torch.Tensor | None) -> None:
         if checks_enabled():
             check_model_input(x, self.in_channels, DOWNSAMPLE, type(self).__name__)
-            if self.camera_channels:
+            if self.camera_channels or self.ground_prior:
                 check_intrinsics(K, x.shape[0])
 
     def extra_repr(self) -> str:
         """Return the settings shown by ``print(model)``."""
         return (
             f"inputs={self.inputs!r}, widths={self.widths}, decoder_widths={self.decoder_widths}, skip={self.skip}, "
-            f"depth_range_m=({self.min_depth_m}, {self.max_depth_m}), camera_channels={self.camera_channels}"
+            f"depth_range_m=({self.min_depth_m}, {self.max_depth_m}), camera_channels={self.camera_channels}, "
+            f"ground_prior={self.ground_prior}"
         )
 
 

@@ -101,3 +101,37 @@ class TestCameraFCN:
         net = self.net().train()
         net(torch.rand(1, 5, 32, 64)).mean().backward()
         assert net.enc1[0].weight.grad[:, 5:].abs().sum() > 0
+
+
+class TestGroundPrior:
+    def test_zero_residual_is_the_flat_road(self) -> None:
+        from fcndepth.models.baselines import GroundPlane
+
+        torch.manual_seed(0)
+        net = DepthFCN(widths=TINY, camera_channels=True, ground_prior=True, ground_prior_far_m=80.0).eval()
+        torch.nn.init.zeros_(net.up3.weight)
+        torch.nn.init.zeros_(net.up3.bias)
+        K = torch.tensor([[[37.0, 0, 31.5], [0, 37.0, 14.2], [0, 0, 1]], [[30.0, 0, 30.0], [0, 33.0, 17.9], [0, 0, 1]]])
+        with torch.no_grad():
+            got = net(torch.rand(2, 5, 32, 64), K=K)
+            road = GroundPlane(max_depth_m=80.0)(torch.rand(2, 3, 32, 64), K)
+        torch.testing.assert_close(got, road, rtol=1e-4, atol=0)
+
+    def test_score_round_trips_through_the_head(self) -> None:
+        from fcndepth.models.camera import ground_prior_score
+        from fcndepth.models.layers import LogDepthHead
+
+        K = kitti_like_intrinsics(16, 48).float()[None]
+        z = ground_prior_score(K, 1, 16, 48, 1.65, 60.0, 0.5, 200.0, CPU)
+        d = LogDepthHead(0.5, 200.0)(z)
+        rows = torch.arange(16.0)
+        ray = (rows - K[0, 1, 2]) / K[0, 1, 1]
+        expect = torch.where(ray > 1.65 / 60.0, 1.65 / ray.clamp_min(1e-9), torch.tensor(60.0))
+        torch.testing.assert_close(d[0, 0, :, 5], expect, rtol=1e-4, atol=0)
+
+    def test_far_depth_inside_the_range(self) -> None:
+        with pytest.raises(ConfigError, match="ground_prior_far_m"):
+            DepthFCN(widths=TINY, ground_prior=True, ground_prior_far_m=500.0)
+
+    def test_far_depth_unchecked_without_the_prior(self) -> None:
+        assert not DepthFCN(widths=TINY, max_depth_m=40.0).ground_prior
