@@ -301,12 +301,12 @@ def test_evaluate_a_virtual_city_model_on_a_kitti_layout_tree(compose_cfg, tmp_p
 class TestBadInput:
     """Fast checks of the task's errors with a small untrained checkpoint (tests/training_helpers.py)."""
 
-    def _checkpoint(self, tmp_path: Path, flow: dict) -> Path:
+    def _checkpoint(self, tmp_path: Path, flow: dict, **extra_meta) -> Path:
         from fcndepth.checkpoint import save_checkpoint
         from tests.training_helpers import SMALL_MODEL, meta, small_model
 
         return save_checkpoint(tmp_path / "small.pt", {"model": small_model().state_dict(), "model_config": SMALL_MODEL,
-                                                       "meta": {**meta(), "flow": flow}})
+                                                       "meta": {**meta(), "flow": flow, **extra_meta}})
 
     def _frames(self, tmp_path: Path, n: int) -> Path:
         g = np.random.default_rng(0)
@@ -333,6 +333,14 @@ class TestBadInput:
         folder = self._frames(tmp_path, 1)
         with pytest.raises(DataError, match="has no previous frames"):
             predict.run(self._cfg(compose_cfg, tmp_path, ckpt, folder))
+
+    def test_a_flow_model_trained_on_motionless_pairs_takes_single_frames(self, compose_cfg, tmp_path):
+        ckpt = self._checkpoint(tmp_path, {"_target_": "fcndepth.flow.zero.ZeroFlow"}, single_frames=True)
+        folder = self._frames(tmp_path, 1)
+        result = predict.run(self._cfg(compose_cfg, tmp_path, ckpt, folder))
+        assert result["n_frames"] == 1
+        summary = json.loads((tmp_path / "run" / "predict.json").read_text())
+        assert summary["frames_without_prev"] == ["0.png"]
 
     def test_corrupt_checkpoint(self, compose_cfg, tmp_path):
         bad = tmp_path / "bad.pt"

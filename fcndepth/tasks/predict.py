@@ -184,7 +184,8 @@ def _flow_backend(cfg: DictConfig, meta: dict[str, Any], source: Any, dataset: D
         check_source_for(backend, source.provides, source.describe())
     except ConfigError as exc:
         raise ConfigError(f"{exc}{hint}") from exc
-    check_data_for_inputs(dataset, meta["inputs"], source.describe())
+    if not meta.get("single_frames", False):
+        check_data_for_inputs(dataset, meta["inputs"], source.describe())
     return backend, f"{backend!r} from the {origin}"
 
 
@@ -267,6 +268,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         "colour_range_m": [norm.vmin, norm.vmax], "obstacle": asdict(region), "predictions_csv": "predictions.csv",
         "preview": None if preview is None else preview.name, "seconds": seconds,
         "model_frames_per_s": len(rows) / t_model if t_model > 0 else None,
+        # Frames without a previous frame went in as their own previous frame (zero motion).
+        "frames_without_prev": [r["name"] for r in rows if not r["has_prev"]],
     }
     write_json_atomic(out / "predict.json", summary)
     print(to_markdown(rows[:10], ["name", "min_depth_m", "median_depth_m", "max_depth_m", "nearest_obstacle_m"],

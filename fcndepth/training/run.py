@@ -76,6 +76,9 @@ def run_meta(cfg: DictConfig, model: torch.nn.Module, source: Any) -> dict[str, 
         "config_hash": config_hash(cfg),
         "model_name": group_choice(cfg, "model"),
         "data": source.describe(),
+        # A flow model trained on motionless pairs also predicts from a single frame (image_prev = image_t).
+        "single_frames": model.inputs == "image" or float(OmegaConf.select(cfg, "trainer.static_pair_prob",
+                                                                           default=0.0) or 0.0) > 0,
     }
 
 

@@ -1,0 +1,16 @@
+# The paper's image + flow network that knows where each pixel looks (docs/models.md): the three camera-aware
+# input channels (ray coordinates from K, the depth of a level ground plane 1.65 m below the camera) and a
+# residual over that flat road, so that the untrained network predicts the flat road and training learns
+# where the world departs from it.
+_target_: fcndepth.models.fcn.DepthFCN
+inputs: image+flow
+widths: [64, 128, 256, 256, 512]
+decoder_widths: [256, 128]
+skip: false
+min_depth_m: 0.5
+max_depth_m: 200.0
+camera_channels: true
+camera_height_m: 1.65
+ground_prior: true
+# The prior's depth at and above the horizon (the KITTI protocol's cap).
+ground_prior_far_m: 80.0
