@@ -24,7 +24,10 @@ Definition, per image, on the evaluated region (the crop) at the ground-truth re
    when the prediction has no edge. (The released iBims-1 code's later version divides the symmetric sum
    of both truncated directions by both edge counts; we keep the paper's one-directional completeness.)
 5. **When defined**: only where the ground truth is dense (valid share of the region ≥ ``min_valid``,
-   0.5; KITTI LiDAR is about 4 %) and has at least one edge; otherwise both are NaN.
+   0.5; KITTI LiDAR is about 4 %) with its invalid pixels in solid regions (sky), not scattered between valid
+   ones: at least ``INTERIOR_SHARE`` (0.9) of the valid pixels have their four neighbours valid. LiDAR
+   resized to a small network resolution can cover half the image yet leaves a hole beside most points,
+   and filling those holes would draw edges everywhere. Otherwise both are NaN.
 
 Per-image sums ``(acc_sum, acc_n, comp_sum, comp_n)`` keep pooling over images exact.
 """
@@ -35,6 +38,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 from scipy.ndimage import distance_transform_edt
 from skimage.feature import canny
 
@@ -44,6 +48,10 @@ THETA_PX = 10.0
 MIN_VALID = 0.5
 CANNY_SIGMA_PX = math.sqrt(2.0)
 CANNY_THRESHOLDS = (0.15, 0.3)
+
+
+# Share of valid pixels with four valid neighbours from which the invalid ones count as solid regions (sky).
+INTERIOR_SHARE = 0.9
 
 
 def check_boundary_options(theta_px: float, min_valid: float) -> tuple[float, float]:
@@ -122,6 +130,10 @@ def edge_map(gt: np.ndarray, valid: np.ndarray, min_depth_m: float, max_depth_m:
                          f"{valid.shape} {valid.dtype}")
     measured = valid & np.isfinite(gt)
     if not gt.size or measured.mean() < min_valid:
+        return None
+    interior = ndimage.binary_erosion(measured, structure=ndimage.generate_binary_structure(2, 1),
+                                      border_value=1)
+    if interior.sum() < INTERIOR_SHARE * measured.sum():
         return None
     filled = np.where(measured, np.clip(gt, min_depth_m, max_depth_m), max_depth_m)
     edges = depth_edges(filled)

@@ -3,7 +3,10 @@
 A checkpoint holds everything needed to rebuild the model without the run's config folder (``model_config``,
 the model's ``_target_`` and arguments; ``meta``, the inputs it was trained for) and everything needed to
 continue training exactly (optimiser, scheduler, epoch and step, every RNG state, the training history).
-Only plain Python values and tensors are stored, so loading never unpickles arbitrary objects.
+Only plain Python values and tensors are stored, so loading never unpickles arbitrary objects; and the model
+(and flow backend) a checkpoint names is built only if it is one of the project's own classes, the
+``_target_`` of a yaml in ``conf/model/`` (``conf/flow/``), called with arguments its ``__init__`` takes
+(:func:`build_from_checkpoint_config`), so a crafted file cannot name ``os.system`` or ``torch.load``.
 
 Layout (keys of the saved dict):
 
@@ -18,17 +21,21 @@ Layout (keys of the saved dict):
 from __future__ import annotations
 
 import hashlib
+import importlib
+import inspect
 import json
 import logging
 import os
 import pickle
 import zipfile
 from collections.abc import Mapping
+from functools import cache
+from importlib.resources import files
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import torch
-from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from fcndepth.errors import CheckpointError
@@ -51,9 +58,9 @@ META_KEYS = (
     "model_name",
 )
 # Config sections that change what a checkpoint's weights mean; anything else (paths, device, task options,
-# the number of loader workers, the resume switch) may differ between a run and its resumption.
+# the number of loader workers, the resume and overwrite switches) may differ between a run and its resumption.
 HASHED_SECTIONS = ("model", "data", "flow", "flow_input", "loss", "augment", "trainer", "seed")
-UNHASHED_TRAINER_KEYS = ("resume", "num_workers", "progress", "checkpoint_every_steps")
+UNHASHED_TRAINER_KEYS = ("resume", "overwrite", "num_workers", "progress", "checkpoint_every_steps")
 UNHASHED_DATA_KEYS = ("root", "cache_dir", "data_dir", "workers", "num_workers", "device", "auto_prepare")
 
 
@@ -126,9 +133,118 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     return state
 
 
-def build_model_from_config(model_config: Mapping[str, Any]) -> torch.nn.Module:
-    """Return the model that a ``_target_`` + arguments dict describes (``hydra.utils.instantiate``)."""
-    return instantiate(OmegaConf.create(dict(model_config)))
+def _yaml_targets(node: Any, found: dict[str, set[str]]) -> None:
+    """Add each ``_target_`` of a yaml's plain content to ``found``, with its arguments that hold a ``_target_``."""
+    if isinstance(node, Mapping):
+        if isinstance(node.get("_target_"), str):
+            nested = {k for k, v in node.items() if isinstance(v, Mapping) and "_target_" in v}
+            found.setdefault(node["_target_"], set()).update(nested)
+        for value in node.values():
+            _yaml_targets(value, found)
+    elif isinstance(node, list):
+        for value in node:
+            _yaml_targets(value, found)
+
+
+@cache
+def allowed_targets(group: str) -> Mapping[str, frozenset[str]]:
+    """Return ``{_target_: its arguments that may hold a nested object}`` over the yaml files of ``conf/<group>/``.
+
+    This is the only list of classes a checkpoint may name for ``group`` (``model`` or ``flow``): the folder
+    itself, so a new yaml is allowed the day it is added. A nested ``_target_`` is allowed only under an
+    argument where a project yaml has one (``backend`` of ``conf/flow/tvl1_cached.yaml``).
+    """
+    found: dict[str, set[str]] = {}
+    for entry in (files("fcndepth.conf") / group).iterdir():
+        if entry.name.endswith(".yaml"):
+            node = OmegaConf.create(entry.read_text(encoding="utf-8"))
+            _yaml_targets(OmegaConf.to_container(node, resolve=False), found)
+    return MappingProxyType({target: frozenset(nested) for target, nested in found.items()})
+
+
+def _holds_target(value: Any) -> bool:
+    """Return whether ``value`` is, or holds at any depth, a dict with a ``_target_`` key."""
+    if isinstance(value, Mapping):
+        return "_target_" in value or any(_holds_target(v) for v in value.values())
+    if isinstance(value, (list, tuple)):
+        return any(_holds_target(v) for v in value)
+    return False
+
+
+def _import_class(target: str) -> type:
+    module, _, name = target.rpartition(".")
+    return getattr(importlib.import_module(module), name)
+
+
+def build_from_checkpoint_config(config: Any, group: str, source: str | os.PathLike = "model_config",
+                                 nested_ok: bool = True) -> Any:
+    """Return the object a checkpoint's ``_target_`` + arguments dict describes, built only if it is safe.
+
+    The ``_target_`` must be one of :func:`allowed_targets` for ``group``, every other key a keyword parameter
+    of that class's ``__init__``, and no argument may hold a ``_target_`` (except where a project yaml of
+    ``conf/<group>/`` nests one: that object is checked the same way and may nest nothing). The class is then
+    imported and called with the checked arguments; nothing else from the file is imported or run.
+
+    Args:
+        config: the stored dict (``model_config``, or ``meta["flow"]``).
+        group: ``model`` or ``flow`` (the ``conf/`` folder whose classes are allowed).
+        source: the checkpoint path, for messages.
+        nested_ok: whether the arguments where a project yaml nests an object may hold one (False inside one).
+
+    Raises:
+        CheckpointError: naming the target and ``source`` for a target outside the list, an argument the class
+            does not take, a nested ``_target_``, or an error raised by the constructor.
+    """
+    what = {"model": "its model", "flow": "its flow backend"}.get(group, f"its {group}")
+    allowed = allowed_targets(group)
+    target = config.get("_target_") if isinstance(config, Mapping) else None
+    if not isinstance(target, str) or target not in allowed:
+        shown = target if isinstance(config, Mapping) else config
+        raise CheckpointError(
+            f"checkpoint {source}: cannot build {what}: _target_ {shown!r} is not one of the project's {group} "
+            f"classes (the _target_s of conf/{group}/*.yaml: {', '.join(sorted(allowed))}); refused"
+        )
+    try:
+        cls = _import_class(target)
+    except (ImportError, AttributeError) as exc:
+        raise CheckpointError(f"checkpoint {source}: cannot build {what}: cannot import {target}: {exc}") from exc
+    params = inspect.signature(cls).parameters.values()
+    accepted = {p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+    kwargs = {k: v for k, v in config.items() if k != "_target_"}
+    unknown = sorted(str(k) for k in kwargs if k not in accepted)
+    if unknown:
+        raise CheckpointError(f"checkpoint {source}: cannot build {what}: {target} takes no argument(s) {unknown} "
+                              f"(it takes {sorted(accepted)}); refused")
+    for key, value in kwargs.items():
+        if nested_ok and key in allowed[target] and isinstance(value, Mapping) and "_target_" in value:
+            kwargs[key] = build_from_checkpoint_config(value, group, source, nested_ok=False)
+        elif _holds_target(value):
+            raise CheckpointError(f"checkpoint {source}: cannot build {what}: argument {key!r} of {target} holds a "
+                                  "nested _target_, which a checkpoint may not name; refused")
+    try:
+        return cls(**kwargs)
+    except Exception as exc:  # any constructor error (bad value, missing argument): report it against the file
+        raise CheckpointError(f"checkpoint {source}: cannot build {what} {target} from {dict(config)}: {exc}") \
+            from exc
+
+
+def build_model_from_config(model_config: Mapping[str, Any], source: str | os.PathLike = "model_config"
+                            ) -> torch.nn.Module:
+    """Return the model that a ``_target_`` + arguments dict describes, if it names a ``conf/model`` class.
+
+    Raises:
+        CheckpointError: naming the target and ``source`` (see :func:`build_from_checkpoint_config`).
+    """
+    return build_from_checkpoint_config(model_config, "model", source)
+
+
+def build_flow_from_meta(flow_config: Mapping[str, Any], source: str | os.PathLike = "meta.flow") -> Any:
+    """Return the flow backend of a checkpoint's ``meta["flow"]``, if it names a ``conf/flow`` class.
+
+    Raises:
+        CheckpointError: naming the target and ``source`` (see :func:`build_from_checkpoint_config`).
+    """
+    return build_from_checkpoint_config(flow_config, "flow", source)
 
 
 def load_model(path: str | os.PathLike, device: str | torch.device = "cpu") -> tuple[torch.nn.Module, dict[str, Any]]:
@@ -139,15 +255,13 @@ def load_model(path: str | os.PathLike, device: str | torch.device = "cpu") -> t
     ``model_name``, plus ``path`` (this file) and ``epoch``.
 
     Raises:
-        CheckpointError: if the file is missing or corrupt, the model cannot be built from its stored config,
-            the weights do not fit that model, or the model's inputs differ from ``meta["inputs"]``.
+        CheckpointError: if the file is missing or corrupt, its stored config names anything but a project model
+            class (:func:`build_from_checkpoint_config`) or cannot build it, the weights do not fit that model,
+            or the model's inputs differ from ``meta["inputs"]``.
     """
     path = Path(path)
     state = load_checkpoint(path)
-    try:
-        model = build_model_from_config(state["model_config"])
-    except Exception as exc:  # instantiate wraps any constructor error; report it against the file
-        raise CheckpointError(f"checkpoint {path}: cannot build its model {state['model_config']}: {exc}") from exc
+    model = build_model_from_config(state["model_config"], path)
     try:
         model.load_state_dict(state["model"])
     except RuntimeError as exc:

@@ -2,15 +2,30 @@
 
 from __future__ import annotations
 
+import importlib
+from importlib.resources import files
+from pathlib import Path
 from typing import ClassVar
 
 import pytest
 import torch
 from omegaconf import OmegaConf
 
-from fcndepth.checkpoint import config_hash, load_checkpoint, load_model, save_checkpoint
+from fcndepth.checkpoint import (
+    allowed_targets,
+    build_flow_from_meta,
+    config_hash,
+    load_checkpoint,
+    load_model,
+    save_checkpoint,
+)
 from fcndepth.errors import CheckpointError
 from tests.training_helpers import SMALL_MODEL, H, W, meta, small_model
+
+MODEL_DIR = files("fcndepth.conf") / "model"
+FLOW_DIR = files("fcndepth.conf") / "flow"
+MODEL_NAMES = sorted(p.name[: -len(".yaml")] for p in MODEL_DIR.iterdir() if p.name.endswith(".yaml"))
+FLOW_NAMES = sorted(p.name[: -len(".yaml")] for p in FLOW_DIR.iterdir() if p.name.endswith(".yaml"))
 
 
 def _state(model=None, **extra):
@@ -105,6 +120,134 @@ class TestErrors:
     def test_save_needs_model_config_and_meta(self, tmp_path):
         with pytest.raises(CheckpointError, match="lacks \\['model_config', 'meta'\\]"):
             save_checkpoint(tmp_path / "c.pt", {"model": {}})
+
+
+class _Payload:
+    """Unpickling this opens (creates) ``marker`` for writing: the side effect a crafted torch.load would have."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return open, (str(self.marker), "w")
+
+
+def crafted_configs(tmp_path: Path) -> dict[str, tuple[dict, Path]]:
+    """Return ``{name: (model_config, file its side effect would create)}`` for targets a checkpoint may not name."""
+    marker = tmp_path / "pwned"
+    payload = tmp_path / "payload.pt"
+    torch.save(_Payload(marker), payload)
+    source = tmp_path / "secret.txt"
+    source.write_text("secret")
+    return {
+        "numpy.savetxt": ({"_target_": "numpy.savetxt", "fname": str(marker), "X": [1.0, 2.0]}, marker),
+        "torch.load": ({"_target_": "torch.load", "f": str(payload), "weights_only": False}, marker),
+        "builtins.exec": ({"_target_": "builtins.exec", "_args_": [f"open({str(marker)!r}, 'w')"]}, marker),
+        "os.system": ({"_target_": "os.system", "command": f"touch {marker}"}, marker),
+        "subprocess.Popen": ({"_target_": "subprocess.Popen", "args": ["touch", str(marker)]}, marker),
+        "shutil.copyfile": ({"_target_": "shutil.copyfile", "src": str(source), "dst": str(marker)}, marker),
+    }
+
+
+def _yaml(folder, name: str) -> dict:
+    return OmegaConf.to_container(OmegaConf.load(str(folder / f"{name}.yaml")), resolve=False)
+
+
+class TestSafeLoading:
+    """A checkpoint names only the project's own model and flow classes (issue 16, defect 1)."""
+
+    @pytest.mark.parametrize("target", ["numpy.savetxt", "torch.load", "builtins.exec", "os.system",
+                                        "subprocess.Popen", "shutil.copyfile"])
+    def test_a_foreign_model_target_is_refused_before_it_runs(self, tmp_path, target):
+        config, marker = crafted_configs(tmp_path)[target]
+        path = save_checkpoint(tmp_path / "evil.pt", {**_state(), "model_config": config})
+        with pytest.raises(CheckpointError, match=rf"evil.pt: cannot build its model: _target_ '{target}' is not "
+                                                  "one of the project's model classes"):
+            load_model(path, "cpu")
+        assert not marker.exists()
+
+    def test_the_torch_load_payload_is_real(self, tmp_path):
+        # The crafted torch.load above would have created its marker had it been called: the refusal matters.
+        config, marker = crafted_configs(tmp_path)["torch.load"]
+        module, _, name = config["_target_"].rpartition(".")
+        getattr(importlib.import_module(module), name)(config["f"], weights_only=False)
+        assert marker.exists()
+
+    @pytest.mark.parametrize("where", ["inputs", "widths", "decoder_widths"])
+    def test_a_nested_target_inside_an_argument_is_refused(self, tmp_path, where):
+        marker = tmp_path / "pwned"
+        evil = {"_target_": "os.system", "command": f"touch {marker}"}
+        value = evil if where == "inputs" else [8, {"deeper": [evil]}]
+        path = save_checkpoint(tmp_path / "evil.pt", {**_state(), "model_config": {**SMALL_MODEL, where: value}})
+        with pytest.raises(CheckpointError, match=rf"evil.pt: .*argument '{where}' of fcndepth.models.fcn.DepthFCN "
+                                                  "holds a nested _target_"):
+            load_model(path, "cpu")
+        assert not marker.exists()
+
+    @pytest.mark.parametrize("extra", [{"bogus": 1}, {"_partial_": True}, {"_args_": ["image"]}])
+    def test_an_argument_the_class_does_not_take_is_refused(self, tmp_path, extra):
+        path = save_checkpoint(tmp_path / "c.pt", {**_state(), "model_config": {**SMALL_MODEL, **extra}})
+        with pytest.raises(CheckpointError, match=rf"c.pt: .*fcndepth.models.fcn.DepthFCN takes no argument\(s\) "
+                                                  rf"\['{next(iter(extra))}'\]"):
+            load_model(path, "cpu")
+
+    def test_a_flow_class_is_no_model(self, tmp_path):
+        flow_class = {"_target_": "fcndepth.flow.zero.ZeroFlow"}
+        path = save_checkpoint(tmp_path / "c.pt", {**_state(), "model_config": flow_class})
+        with pytest.raises(CheckpointError, match="_target_ 'fcndepth.flow.zero.ZeroFlow' is not one of the project's "
+                                                  "model classes"):
+            load_model(path, "cpu")
+
+    def test_the_allow_lists_are_the_conf_folders(self):
+        assert {_yaml(MODEL_DIR, n)["_target_"] for n in MODEL_NAMES} == set(allowed_targets("model"))
+        assert {_yaml(FLOW_DIR, n)["_target_"] for n in FLOW_NAMES} <= set(allowed_targets("flow"))
+        assert allowed_targets("flow")["fcndepth.flow.cache.CachedFlow"] == {"backend"}
+        assert not any(allowed_targets("model").values())
+
+    @pytest.mark.parametrize("name", MODEL_NAMES)
+    def test_every_conf_model_round_trips(self, tmp_path, name):
+        config = _yaml(MODEL_DIR, name)
+        module, _, cls_name = config["_target_"].rpartition(".")
+        torch.manual_seed(0)
+        model = getattr(importlib.import_module(module), cls_name)(**{k: v for k, v in config.items()
+                                                                     if k != "_target_"})
+        info = {**meta(), "inputs": model.inputs, "model_name": name}
+        path = save_checkpoint(tmp_path / f"{name}.pt", {"model": model.state_dict(), "model_config": config,
+                                                        "meta": info})
+        loaded, got = load_model(path, "cpu")
+        assert type(loaded) is type(model) and got["model_name"] == name and not loaded.training
+        want, have = model.state_dict(), loaded.state_dict()
+        assert want.keys() == have.keys()
+        for key in want:
+            torch.testing.assert_close(have[key], want[key], rtol=0, atol=0, equal_nan=True)
+
+    @pytest.mark.parametrize("name", FLOW_NAMES)
+    def test_every_conf_flow_builds_from_meta(self, tmp_path, name):
+        config = _yaml(FLOW_DIR, name)
+        if "cache_dir" in config:  # stored resolved, as the train task writes it
+            config["cache_dir"] = str(tmp_path / "flow")
+        backend = build_flow_from_meta(config, tmp_path / "c.pt")
+        assert f"{type(backend).__module__}.{type(backend).__name__}" == config["_target_"]
+
+    @pytest.mark.parametrize("target", ["numpy.savetxt", "os.system", "shutil.copyfile"])
+    def test_a_foreign_flow_target_is_refused(self, tmp_path, target):
+        config, marker = crafted_configs(tmp_path)[target]
+        with pytest.raises(CheckpointError, match=rf"c.pt: cannot build its flow backend: _target_ '{target}'"):
+            build_flow_from_meta(config, tmp_path / "c.pt")
+        cached = {"_target_": "fcndepth.flow.cache.CachedFlow", "cache_dir": str(tmp_path), "backend": config}
+        with pytest.raises(CheckpointError, match=rf"c.pt: cannot build its flow backend: _target_ '{target}'"):
+            build_flow_from_meta(cached, tmp_path / "c.pt")
+        assert not marker.exists()
+
+    def test_a_flow_nests_only_where_its_yaml_does(self, tmp_path):
+        zero = {"_target_": "fcndepth.flow.zero.ZeroFlow"}
+        with pytest.raises(CheckpointError, match="argument 'preset' of fcndepth.flow.dis.DISFlow holds a nested"):
+            build_flow_from_meta({"_target_": "fcndepth.flow.dis.DISFlow", "preset": zero}, tmp_path / "c.pt")
+        twice = {"_target_": "fcndepth.flow.cache.CachedFlow", "cache_dir": str(tmp_path),
+                 "backend": {"_target_": "fcndepth.flow.cache.CachedFlow", "cache_dir": str(tmp_path),
+                             "backend": zero}}
+        with pytest.raises(CheckpointError, match="argument 'backend' of fcndepth.flow.cache.CachedFlow holds a"):
+            build_flow_from_meta(twice, tmp_path / "c.pt")
 
 
 class TestConfigHash:

@@ -342,6 +342,29 @@ class TestBadInput:
         summary = json.loads((tmp_path / "run" / "predict.json").read_text())
         assert summary["frames_without_prev"] == ["0.png"]
 
+    @pytest.mark.parametrize("target", ["numpy.savetxt", "torch.load", "builtins.exec", "os.system",
+                                        "subprocess.Popen", "shutil.copyfile"])
+    def test_a_foreign_flow_target_is_refused_before_it_runs(self, compose_cfg, tmp_path, target):
+        from tests.test_checkpoint import crafted_configs
+
+        flow, marker = crafted_configs(tmp_path)[target]
+        ckpt = self._checkpoint(tmp_path, flow)
+        folder = self._frames(tmp_path, 2)
+        with pytest.raises(CheckpointError, match=rf"small.pt: cannot build its flow backend: _target_ '{target}' "
+                                                  "is not one of the project's flow classes"):
+            predict.run(self._cfg(compose_cfg, tmp_path, ckpt, folder))
+        assert not marker.exists() and not (tmp_path / "run" / "predictions.csv").exists()
+
+    def test_a_nested_flow_target_is_refused(self, compose_cfg, tmp_path):
+        marker = tmp_path / "pwned"
+        evil = {"_target_": "numpy.savetxt", "fname": str(marker), "X": [1.0]}
+        ckpt = self._checkpoint(tmp_path, {"_target_": "fcndepth.flow.dis.DISFlow", "preset": "ultrafast",
+                                           "num_threads": [evil]})
+        with pytest.raises(CheckpointError, match="small.pt: .*argument 'num_threads' of fcndepth.flow.dis.DISFlow "
+                                                  "holds a nested _target_"):
+            predict.run(self._cfg(compose_cfg, tmp_path, ckpt, self._frames(tmp_path, 2)))
+        assert not marker.exists()
+
     def test_corrupt_checkpoint(self, compose_cfg, tmp_path):
         bad = tmp_path / "bad.pt"
         bad.write_bytes(b"not a checkpoint")

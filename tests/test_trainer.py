@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import random
+import re
 
 import numpy as np
 import pytest
@@ -160,6 +161,43 @@ class TestResume:
             make_trainer(tmp_path, epochs=2, config_hash="bbbb", resume="auto").fit(PairDataset(2))
 
 
+class TestExistingRunFolder:
+    """A fresh run never silently replaces the checkpoints of an earlier run in its folder (issue 16, defect 3)."""
+
+    @staticmethod
+    def _finished_run(folder) -> dict[str, bytes]:
+        make_trainer(folder, epochs=2).fit(PairDataset(2))
+        return {n: (folder / "checkpoints" / n).read_bytes() for n in ("last.pt", "best.pt")}
+
+    @pytest.mark.parametrize("kept", [("last.pt", "best.pt"), ("best.pt",), ("last.pt",)])
+    def test_a_fresh_run_refuses_and_names_the_ways_on(self, tmp_path, kept):
+        before = self._finished_run(tmp_path)
+        for name in {"last.pt", "best.pt"} - set(kept):
+            (tmp_path / "checkpoints" / name).unlink()
+        with pytest.raises(ConfigError, match=rf"{re.escape(str(tmp_path))} already holds "
+                                              rf"checkpoints/{' and '.join(kept)} of an earlier run.*"
+                                              r"trainer.resume=auto.*hydra.run.dir=.*trainer.overwrite=true"):
+            make_trainer(tmp_path, epochs=1, model_seed=1).fit(PairDataset(2))
+        for name in kept:
+            assert (tmp_path / "checkpoints" / name).read_bytes() == before[name]
+
+    def test_overwrite_true_replaces_them(self, tmp_path):
+        self._finished_run(tmp_path)
+        result = make_trainer(tmp_path, epochs=1, model_seed=1, overwrite=True).fit(PairDataset(2))
+        assert result.epochs_done == 1 and result.steps_done == 1
+        assert load_checkpoint(tmp_path / "checkpoints" / "last.pt")["epoch"] == 1
+
+    def test_resume_auto_continues_it(self, tmp_path):
+        self._finished_run(tmp_path)
+        result = make_trainer(tmp_path, epochs=3, resume="auto").fit(PairDataset(2))
+        assert result.steps_done == 3 and [s["step"] for s in result.history["steps"]] == [1, 2, 3]
+        assert load_checkpoint(tmp_path / "checkpoints" / "last.pt")["epoch"] == 3
+
+    def test_an_empty_or_new_folder_trains(self, tmp_path):
+        (tmp_path / "checkpoints").mkdir()
+        assert make_trainer(tmp_path, epochs=1).fit(PairDataset(2)).steps_done == 1
+
+
 class TestBadInput:
     def test_image_only_data_for_a_flow_model(self, tmp_path):
         with pytest.raises(DataError, match="takes 'image\\+flow' but .* has no previous frames"):
@@ -181,6 +219,7 @@ class TestBadInput:
         ("lr", -1.0, "trainer.lr must be > 0"),
         ("hflip_prob", 1.5, "trainer.hflip_prob must be in"),
         ("static_pair_prob", -0.1, "trainer.static_pair_prob must be in"),
+        ("overwrite", "yes", "trainer.overwrite: expected true or false, got 'yes'"),
     ])
     def test_settings_are_checked(self, field, value, match):
         with pytest.raises(ConfigError, match=match):

@@ -27,6 +27,9 @@ monitor_mode: min
 checkpoint_every_steps: null
 # null | auto (checkpoints/last.pt of this run folder, see docs/training.md) | PATH
 resume: null
+# A fresh run (resume null, or auto with no last.pt yet) refuses a folder that already holds checkpoints/last.pt
+# or best.pt (continue with trainer.resume=auto, or pick a new hydra.run.dir); true replaces them.
+overwrite: false
 progress: true
 log_every_steps: 1
 # Training pairs mirrored left to right (frames, depth, K, exact flow and pose together).

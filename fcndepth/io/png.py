@@ -26,12 +26,50 @@ def _open(path: Path) -> Image.Image:
     return img
 
 
+# 8-bit modes whose Pillow conversion to RGB keeps every value: grey repeated, palette looked up, alpha dropped
+# (not composited), CMYK and YCbCr by Pillow's own formulas.
+PILLOW_RGB_MODES = ("1", "L", "LA", "P", "PA", "RGBA", "RGBX", "CMYK", "YCbCr")
+# One grey channel that Pillow would saturate to 255 in convert("RGB"): scaled here instead.
+GREY_16_BIT_MODES = ("I;16", "I;16B", "I;16L", "I;16N")
+READ_RGB_MODES = ("RGB", *PILLOW_RGB_MODES, *GREY_16_BIT_MODES, "I", "F")
+
+
+def _grey_to_unit(img: Image.Image, path: Path) -> np.ndarray:
+    """Return a 16-bit, 32-bit integer (``I``) or float (``F``) grey image as (H, W) float32 in [0, 1]."""
+    raw = np.asarray(img)
+    if img.mode == "F":
+        if raw.size and not (np.isfinite(raw).all() and raw.min() >= 0.0 and raw.max() <= 1.0):
+            raise DataError(f"{path}: a float grey image (mode F) must hold finite values in [0, 1], got "
+                            f"{np.nanmin(raw):g}..{np.nanmax(raw):g}")
+        return raw.astype(np.float32)
+    if img.mode == "I" and raw.size and (raw.min() < 0 or raw.max() > 65535):
+        raise DataError(f"{path}: a 32-bit integer grey image (mode I) is read as 16-bit grey (0..65535), got "
+                        f"values {raw.min()}..{raw.max()}")
+    return raw.astype(np.float32) / 65535.0
+
+
 def read_rgb(path: str | os.PathLike) -> np.ndarray:
-    """Return the image at ``path`` as (H, W, 3) float32 RGB in [0, 1]."""
-    img = _open(Path(path))
-    if img.mode != "RGB":
-        img = img.convert("RGB")
-    return np.asarray(img, dtype=np.float32) / 255.0
+    """Return the image at ``path`` as (H, W, 3) float32 RGB in [0, 1].
+
+    8-bit channels are divided by 255 (modes ``1``, ``L``, ``LA``, ``P``, ``PA``, ``RGB``, ``RGBA``, ``RGBX``,
+    ``CMYK``, ``YCbCr``; alpha is dropped, palettes looked up, CMYK and YCbCr converted by Pillow). One grey
+    channel is repeated into R, G and B: 16-bit (``I;16``, ``I;16B``; a 16-bit grey PNG) divided by 65535,
+    32-bit integer (``I``) read as 16-bit (divided by 65535; values outside 0..65535 are refused) and float
+    (``F``) taken as it is, in [0, 1] (anything else, NaN included, is refused).
+
+    Raises:
+        DataError: naming the file if it is missing or unreadable, for a mode outside these (naming the mode), or
+            for an ``I`` or ``F`` image outside its range.
+    """
+    path = Path(path)
+    img = _open(path)
+    if img.mode == "RGB":
+        return np.asarray(img, dtype=np.float32) / 255.0
+    if img.mode in PILLOW_RGB_MODES:
+        return np.asarray(img.convert("RGB"), dtype=np.float32) / 255.0
+    if img.mode in (*GREY_16_BIT_MODES, "I", "F"):
+        return np.repeat(_grey_to_unit(img, path)[..., None], 3, axis=2)
+    raise DataError(f"{path}: cannot read image mode {img.mode} as RGB; readable modes: {', '.join(READ_RGB_MODES)}")
 
 
 # zlib level 1: about 4x less CPU than Pillow's default 6 for files about 12 % larger (measured on rendered frames).

@@ -31,7 +31,7 @@ from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import Dataset, Subset
 from tqdm.auto import tqdm
 
-from fcndepth.checkpoint import load_model
+from fcndepth.checkpoint import build_flow_from_meta, load_model
 from fcndepth.data.fit import FrameFit
 from fcndepth.depth_outputs import (
     ObstacleRegion,
@@ -171,11 +171,15 @@ def _flow_backend(cfg: DictConfig, meta: dict[str, Any], source: Any, dataset: D
     if meta["inputs"] != "image+flow":
         return None, "none (image model)"
     node, origin = flow_config(cfg, meta, str(cfg.task.flow_from), command_line_overrides())
-    try:
-        backend = instantiate(node)
-    except Exception as exc:  # instantiate wraps any constructor error; say which config it came from
-        raise CheckpointError(f"checkpoint {ckpt}: cannot build the flow backend {dict(node)} ({origin}): {exc}") \
-            from exc
+    if origin == "checkpoint":
+        # The file's own dict, not the DictConfig: only a conf/flow class with checked arguments is built.
+        backend = build_flow_from_meta(meta["flow"], ckpt)
+    else:
+        try:
+            backend = instantiate(node)
+        except Exception as exc:  # instantiate wraps any constructor error; say which config it came from
+            raise CheckpointError(f"checkpoint {ckpt}: cannot build the flow backend {dict(node)} ({origin}): "
+                                  f"{exc}") from exc
     hint = " (the checkpoint's flow; pass flow=dis to compute flow from the frames)" if origin == "checkpoint" else ""
     if backend.needs_batch and resized:
         raise ConfigError(f"flow {backend.name}{hint} reads the data's own flow, which cannot be resized to the "
@@ -194,7 +198,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
     Raises:
         ConfigError: if no ``ckpt`` is given, or for bad task options.
-        CheckpointError: for a missing or corrupt checkpoint, or a flow backend that cannot be built.
+        CheckpointError: for a missing or corrupt checkpoint, a model or flow backend it names that is not one of
+            the project's classes (:func:`fcndepth.checkpoint.build_from_checkpoint_config`), or a flow backend
+            that cannot be built.
         DataError: when the data cannot feed the model (no previous frames for a flow model, unreadable frames).
         ShapeError: on a resolution mismatch with ``task.resolution=error``.
     """

@@ -38,6 +38,8 @@ class TrainerSettings:
         checkpoint_every_steps: also write ``last.pt`` every N optimiser steps (null: at epoch ends only), which
             bounds what a killed run loses.
         resume: null (start fresh), ``auto`` (``checkpoints/last.pt`` of this run's folder if present) or a path.
+        overwrite: let a fresh run (``resume`` null, or ``auto`` with no ``last.pt`` yet) replace the
+            ``checkpoints/last.pt`` and ``best.pt`` already in its folder; false refuses with a ConfigError.
         progress: show the tqdm bar.
         log_every_steps: record the training loss in the history every N steps.
         hflip_prob: share of training pairs mirrored left to right (frames, depth, K, exact flow and pose
@@ -70,6 +72,7 @@ class TrainerSettings:
     monitor_mode: str = "min"
     checkpoint_every_steps: int | None = None
     resume: str | None = None
+    overwrite: bool = False
     progress: bool = True
     log_every_steps: int = 1
     hflip_prob: float = 0.0
@@ -107,6 +110,8 @@ class TrainerSettings:
             raise ConfigError(f"trainer.grad_clip_norm must be > 0 or null, got {self.grad_clip_norm}")
         if self.checkpoint_every_steps is not None and int(self.checkpoint_every_steps) < 1:
             raise ConfigError(f"trainer.checkpoint_every_steps must be >= 1 or null, got {self.checkpoint_every_steps}")
+        if not isinstance(self.overwrite, bool):
+            raise ConfigError(f"trainer.overwrite: expected true or false, got {self.overwrite!r}")
 
     def to_dict(self) -> dict[str, Any]:
         """Return the settings as a plain dict."""

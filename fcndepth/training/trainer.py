@@ -272,6 +272,11 @@ class Trainer:
         total_steps = steps_per_epoch * s.epochs
         self.scheduler = build_scheduler(self.optimizer, s, total_steps)
         resume_from = resolve_resume(s.resume, self.checkpoint_dir)
+        earlier = [n for n in ("last.pt", "best.pt") if (self.checkpoint_dir / n).is_file()]
+        if resume_from is None and earlier and not s.overwrite:
+            raise ConfigError(f"{self.out_dir} already holds checkpoints/{' and '.join(earlier)} of an earlier run, "
+                              "which this fresh run would overwrite: continue it with trainer.resume=auto, train into "
+                              "a new folder with hydra.run.dir=..., or replace them with trainer.overwrite=true")
         if resume_from is not None:
             self._restore(resume_from)
         if self.dist.is_main:

@@ -120,6 +120,16 @@ class TestBoundaryErrors:
         assert all(math.isnan(v) for v in depth_boundary_errors(step(), step(), lidar))
         assert all(math.isnan(v) for v in depth_boundary_errors(step(), np.full((H, W), 20.0), dense()))
 
+    def test_undefined_where_the_holes_are_scattered(self) -> None:
+        # LiDAR lines at a small network resolution: 2 rows of 3 valid, most valid pixels beside a hole.
+        lines = np.zeros((H, W), bool)
+        lines[np.arange(H) % 3 != 0] = True
+        assert lines.mean() > 0.5
+        assert all(math.isnan(v) for v in depth_boundary_errors(step(), step(), lines))
+        sky = dense()
+        sky[: H // 4] = False  # one solid invalid region: still defined
+        assert all(math.isfinite(v) for v in depth_boundary_errors(step(), step(), sky))
+
     @pytest.mark.parametrize("stored", [0.0, float("nan"), 1e6, 80.0])
     def test_invalid_pixels_are_far(self, stored: float) -> None:
         # Sky over the top rows, stored as anything: it is max_depth_m (80 m) for the edges, whatever it holds.
