@@ -8,20 +8,20 @@
 # left out where neither exists.
 defaults:
   - override /task: train_eval
-  - override /model: fcn_flow_prior
+  - override /model: fcn_flow_prior_skip
   - override /real: kitti_object
 
 data:
-  # 250 training sequences of 20 frames (5,000 frames, about 1.2 GB of PNGs), disjoint seeds per split.
+  # 225 training sequences of 20 frames (4,500 frames), disjoint seeds per split.
   sequences:
-    train: 250
+    train: 225
     val: 4
     test: 8
   # KITTI is a car camera: most sequences are driven; drones keep the network honest about pitch and height.
   drone_fraction: 0.2
 
 trainer:
-  epochs: 4
+  epochs: 3
   hflip_prob: 0.5
   static_pair_prob: 0.3
   checkpoint_every_steps: 250

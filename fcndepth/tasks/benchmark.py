@@ -19,6 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import default_collate
 from tqdm.auto import tqdm
 
+from fcndepth.checkpoint import build_flow_from_meta
 from fcndepth.device import torch_threads
 from fcndepth.errors import ConfigError
 from fcndepth.eval.tables import to_markdown
@@ -76,8 +77,11 @@ def _delta_fn(cfg: DictConfig, model: torch.nn.Module, meta: dict[str, Any]) -> 
     dataset = source.dataset(str(cfg.task.accuracy.split))
     limit = cfg.task.accuracy.max_images
     n = len(dataset) if limit is None else min(len(dataset), int(limit))
-    flow_cfg = meta.get("flow") or OmegaConf.to_container(cfg.flow, resolve=True)
-    flow_backend = instantiate(OmegaConf.create(flow_cfg)) if model.inputs == "image+flow" else None
+    flow_backend = None
+    if model.inputs == "image+flow":
+        # The checkpoint's own flow goes through the allow-list; the config's is the user's.
+        flow_backend = (build_flow_from_meta(meta["flow"], cfg.ckpt) if meta.get("flow")
+                        else instantiate(cfg.flow))
     flow_norm = FlowNormalization.from_dict(meta["flow_input"])
     samples = []
     for i in tqdm(range(n), desc="benchmark: test inputs", leave=False):

@@ -42,6 +42,8 @@ def train_config(cfg: DictConfig, folder: Path) -> DictConfig:
         out.task = task
         out.ckpt = None
         out.paths.output_dir = str(folder)
+        # An interrupted training of the cached default model continues where it stopped.
+        out.trainer.resume = "auto"
     return out
 
 
