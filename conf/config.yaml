@@ -4,14 +4,15 @@ defaults:
   - task: train_eval
   - paths: default
   - data: virtual_city
-  - model: fcn_flow
+  - model: fcn_flow_prior
   - flow: dis
   - loss: log_rmse
   - trainer: default
   - metrics: default
   - augment: none
-  # Real frames scored in every report beside the split (conf/real/; null: none): real=kitti_object
-  - real: null
+  # Real frames scored in every report beside the split (conf/real/): KITTI object-layout frames from
+  # $KITTI_OBJECT_ROOT or ../shared/data/kitti_object where one exists (else left out); "~real": never.
+  - real: kitti_object
   - hydra: default
   - _self_
 

@@ -46,7 +46,7 @@ def real_cfg(compose_cfg):
 
 
 def test_no_real_frames_configured(compose_cfg, tmp_path):
-    cfg = compose_cfg([])
+    cfg = compose_cfg(["~real"])  # the CLI form: python -m fcndepth "~real"
     assert evaluate_real_frames(cfg, GroundPlane(), {}, None, "cpu", "fp32", tmp_path) is None
 
 
@@ -54,6 +54,14 @@ def test_missing_folder_is_skipped_when_asked(compose_cfg, tmp_path, capsys):
     cfg = compose_cfg(["real=kitti_object", f"real.data.root={tmp_path / 'absent'}", "real.skip_missing=true"])
     assert evaluate_real_frames(cfg, GroundPlane(), {}, None, "cpu", "fp32", tmp_path) is None
     assert "real frames: none at" in capsys.readouterr().out
+
+
+def test_missing_folder_is_an_error_when_required(compose_cfg, tmp_path):
+    from fcndepth.errors import DataError
+
+    cfg = compose_cfg(["real=kitti_object", f"real.data.root={tmp_path / 'absent'}", "real.skip_missing=false"])
+    with pytest.raises(DataError, match="absent"):
+        evaluate_real_frames(cfg, GroundPlane(), {}, None, "cpu", "fp32", tmp_path)
 
 
 def test_flat_road_row_agrees_with_numpy(real_cfg, tmp_path):

@@ -12,7 +12,7 @@ render_height: null
 render_width: null
 # Sequences per split (disjoint seeds: no city appears in two splits) and frames per sequence.
 sequences:
-  train: 14
+  train: 50
   val: 2
   test: 4
 frames_per_sequence: 20

@@ -9,7 +9,6 @@
 defaults:
   - override /task: train_eval
   - override /model: fcn_flow_prior_skip
-  - override /real: kitti_object
 
 data:
   # 225 training sequences of 20 frames (4,500 frames), disjoint seeds per split.
@@ -26,6 +25,3 @@ trainer:
   static_pair_prob: 0.3
   checkpoint_every_steps: 250
   tensorboard: true
-
-real:
-  skip_missing: true

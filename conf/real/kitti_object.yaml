@@ -25,6 +25,6 @@ references: [ground_plane]
 # Frames of the object benchmark differ in size (1224x370 to 1242x375), so they are scored one at a time.
 batch_size: 1
 num_examples: 4
-# true: a missing folder prints a line and the table is left out (experiments that run where the data may be
-# absent); false: it is an error.
-skip_missing: false
+# true (the default, so that the main job runs anywhere): a missing folder prints a line and the table is left
+# out; false: it is an error (set it when the real frames must be there).
+skip_missing: true

@@ -1,8 +1,9 @@
-# The main job's trainer, sized so that `python -m fcndepth` (data generation included) takes about
-# 10 minutes on 2 CPU cores (docs/training.md, "Measured"). Adam at the paper's 1e-3, divided by 10 at 60 % and
-# 85 % of the steps: in this budget the paper's SGD (trainer=paper) stays near the median-depth baseline.
+# The main job's trainer, sized so that `python -m fcndepth` (data generation included) stays under 10 minutes
+# on 2 CPU cores without bf16 (docs/training.md, "Measured"): 2 epochs of the 1,000-frame default set. Adam at
+# the paper's 1e-3, divided by 10 at 60 % and 85 % of the steps: in this budget the paper's SGD (trainer=paper)
+# stays near the median-depth baseline.
 _target_: fcndepth.training.settings.TrainerSettings
-epochs: 25
+epochs: 2
 batch_size: 8
 # sgd (the paper's, with momentum) | adam
 optimizer: adam
@@ -33,9 +34,9 @@ overwrite: false
 progress: true
 log_every_steps: 1
 # Training pairs mirrored left to right (frames, depth, K, exact flow and pose together).
-hflip_prob: 0.0
+hflip_prob: 0.5
 # Training pairs shown without motion (previous frame = current frame), so that a flow model also predicts
 # depth on single frames; fcndepth/training/pairs.py.
-static_pair_prob: 0.0
+static_pair_prob: 0.3
 # Also write a TensorBoard log in <run>/tensorboard (needs the optional extra: pip install -e ".[tensorboard]").
 tensorboard: false
