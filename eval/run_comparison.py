@@ -1,0 +1,87 @@
+"""Training runs side by side: synthetic and real-frame δ<1.25 against the training frames seen and the time.
+
+Each run folder is one ``train_eval`` (or ``evaluate`` of a trained checkpoint) output: ``metrics.json`` (the
+synthetic split, ``by_kind`` and ``real`` tables), ``train.json`` (steps, seconds) and ``.hydra/config.yaml``
+(the training set's size, the batch size). Nothing is recomputed: the figures are the reports' own numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+from omegaconf import OmegaConf
+
+from fcndepth.errors import DataError
+from fcndepth.io.atomic import atomic_path, read_json
+
+COLUMNS = ("run", "model", "train_frames", "images_seen", "train_minutes", "synthetic_delta1", "car_delta1",
+           "real_delta1", "real_abs_rel", "real_si_log", "real_ground_plane_delta1")
+
+
+def run_row(folder: Path, label: str | None = None) -> dict[str, Any]:
+    """Return one row of :data:`COLUMNS` for the run ``folder`` (NaN where a table is missing).
+
+    Raises:
+        DataError: when the folder has no ``metrics.json`` or no resolved config.
+    """
+    metrics = read_json(folder / "metrics.json")
+    cfg_path = folder / ".hydra" / "config.yaml"
+    if not cfg_path.is_file():
+        raise DataError(f"{folder}: no .hydra/config.yaml (not a run folder of this toolkit)")
+    cfg = OmegaConf.load(cfg_path)
+    model = str(metrics["model"])
+    train = read_json(folder / "train.json") if (folder / "train.json").is_file() else {}
+    sequences = OmegaConf.select(cfg, "data.sequences.train", default=None)
+    per_seq = OmegaConf.select(cfg, "data.frames_per_sequence", default=None)
+    batch = OmegaConf.select(cfg, "trainer.batch_size", default=None)
+    nan = math.nan
+    kinds = metrics.get("by_kind", {})
+    real = metrics.get("real", {}).get("metrics", {})
+    return {
+        "run": label or folder.name,
+        "model": model,
+        "train_frames": int(sequences) * int(per_seq) if sequences is not None and per_seq is not None else nan,
+        "images_seen": int(train["steps"]) * int(batch) if train.get("steps") and batch else nan,
+        "train_minutes": float(train["seconds"]) / 60 if train.get("seconds") else nan,
+        "synthetic_delta1": float(metrics["metrics"][model]["delta1"]),
+        "car_delta1": float(kinds.get(f"{model} (car)", {}).get("delta1", nan)),
+        "real_delta1": float(real.get(model, {}).get("delta1", nan)),
+        "real_abs_rel": float(real.get(model, {}).get("abs_rel", nan)),
+        "real_si_log": float(real.get(model, {}).get("si_log", nan)),
+        "real_ground_plane_delta1": float(real.get("ground_plane", {}).get("delta1", nan)),
+    }
+
+
+def comparison_figure(rows: Sequence[dict[str, Any]], path: Path) -> Path:
+    """Write δ<1.25 (synthetic car split and real frames) against images seen and training minutes; return path."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, x_key, x_label in ((axes[0], "images_seen", "training images seen (steps × batch)"),
+                               (axes[1], "train_minutes", "training time (min, data preparation included)")):
+        series = (("real_delta1", "o", "real KITTI frames"), ("car_delta1", "s", "synthetic car split"))
+        for key, marker, label in series:
+            pts = [(r[x_key], r[key], r["run"]) for r in rows if not (math.isnan(r[x_key]) or math.isnan(r[key]))]
+            if pts:
+                ax.scatter([p[0] for p in pts], [p[1] for p in pts], marker=marker, label=label)
+                for x, y, name in pts:
+                    ax.annotate(name, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+        flat = [r["real_ground_plane_delta1"] for r in rows if not math.isnan(r["real_ground_plane_delta1"])]
+        if flat:
+            ax.axhline(flat[0], color="grey", linestyle="--", label="flat road (ground_plane) on the real frames")
+        ax.set_xlabel(x_label)
+        ax.set_ylabel("δ < 1.25")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8, loc="lower right")
+    fig.suptitle("Depth accuracy against training, trained on the virtual city only")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+    return path
