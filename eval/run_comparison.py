@@ -12,10 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 from omegaconf import OmegaConf
 
 from fcndepth.errors import DataError
@@ -61,7 +58,8 @@ def run_row(folder: Path, label: str | None = None) -> dict[str, Any]:
 
 def comparison_figure(rows: Sequence[dict[str, Any]], path: Path) -> Path:
     """Write δ<1.25 (synthetic car split and real frames) against images seen and training minutes; return path."""
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig = Figure(figsize=(11, 4.2))
+    axes = fig.subplots(1, 2)
     for ax, x_key, x_label in ((axes[0], "images_seen", "training images seen (steps × batch)"),
                                (axes[1], "train_minutes", "training time (min, data preparation included)")):
         series = (("real_delta1", "o", "real KITTI frames"), ("car_delta1", "s", "synthetic car split"))
@@ -83,5 +81,4 @@ def comparison_figure(rows: Sequence[dict[str, Any]], path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
-    plt.close(fig)
     return path
