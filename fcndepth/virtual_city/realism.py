@@ -12,6 +12,9 @@ Statistics (each on both sides the same way):
   connected to the top edge, a heuristic estimate.
 - ``depth_*``: histogram of depth at the LiDAR points' pixels (KITTI) and of rendered depth at the same
   relative pixel positions (virtual city), in bins of metres, as shares of valid samples.
+- ``row_*_m``: the per-row depth profile, the median of those same depth samples in bands of image rows
+  (``row_60_70_m``: rows 60-70 % of the height down), where the flat-road geometry and the street's
+  layout show: a street lined closer, or a camera tilted, moves the profile.
 
 Only car sequences of the virtual city are compared (KITTI is a car camera); drone sequences are skipped.
 """
@@ -34,12 +37,34 @@ from fcndepth.virtual_city import classes as C
 from fcndepth.virtual_city.writer import frame_file
 
 DEPTH_BINS_M = (0.0, 5.0, 10.0, 20.0, 40.0, 80.0, 200.0)
+# Bands of relative image rows for the depth profile (KITTI's LiDAR reaches about 40 % down from the top).
+ROW_BANDS = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 GRAD_WIDTH = 416
 
 
 def depth_bin_names() -> list[str]:
     """Return the column names of the depth histogram, e.g. ``depth_0_5``."""
     return [f"depth_{lo:g}_{hi:g}" for lo, hi in itertools.pairwise(DEPTH_BINS_M)]
+
+
+def row_band_names() -> list[str]:
+    """Return the column names of the per-row depth profile, e.g. ``row_40_50_m``."""
+    return [f"row_{round(100 * lo)}_{round(100 * hi)}_m" for lo, hi in itertools.pairwise(ROW_BANDS)]
+
+
+def row_profile(rel_rows: np.ndarray, depths: np.ndarray) -> dict[str, float]:
+    """Return the median depth (m) of the samples in each band of :data:`ROW_BANDS` (NaN for an empty band).
+
+    Example:
+        >>> p = row_profile(np.array([0.45, 0.46, 0.95]), np.array([30.0, 10.0, 5.0]))
+        >>> p["row_40_50_m"], p["row_90_100_m"]
+        (20.0, 5.0)
+    """
+    out = {}
+    for name, (lo, hi) in zip(row_band_names(), itertools.pairwise(ROW_BANDS)):
+        band = depths[(rel_rows >= lo) & (rel_rows < hi)] if hi < 1.0 else depths[rel_rows >= lo]
+        out[name] = float(np.median(band)) if band.size else float("nan")
+    return out
 
 
 def colour_stats(image: np.ndarray) -> dict[str, float]:
@@ -115,6 +140,7 @@ def kitti_stats(folder: str | Path) -> dict[str, float]:
         rel_pixels.append(np.stack([v / h, u / w], 1))
     out = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
     out.update(depth_histogram(np.concatenate(depths)))
+    out.update(row_profile(np.concatenate(rel_pixels)[:, 0], np.concatenate(depths)))
     out["frames"] = len(ids)
     out["_lidar_pixels"] = np.concatenate(rel_pixels)
     return out
@@ -139,7 +165,7 @@ def city_stats(folder: str | Path, split: str, lidar_pixels: np.ndarray, max_fra
     frames = [(d, i) for d in cars for i in range(1, len(read_poses(d / "poses.txt")))]
     frames = frames[:: max(1, len(frames) // max_frames)][:max_frames]
     rng = np.random.default_rng(seed)
-    rows, depths = [], []
+    rows, depths, rel_rows = [], [], []
     for d, i in frames:
         image = read_rgb(frame_file(d, "image", i))
         h, w = image.shape[:2]
@@ -157,8 +183,10 @@ def city_stats(folder: str | Path, split: str, lidar_pixels: np.ndarray, max_fra
         uu = np.clip((pick[:, 1] * w).astype(int), 0, w - 1)
         ok = valid[vv, uu]
         depths.append(depth[vv[ok], uu[ok]])
+        rel_rows.append(pick[ok, 0])
     out = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
     out.update(depth_histogram(np.concatenate(depths)))
+    out.update(row_profile(np.concatenate(rel_rows), np.concatenate(depths)))
     out["frames"] = len(frames)
     return out
 
@@ -169,7 +197,7 @@ def compare(kitti_folder: str | Path, city_folder: str | Path, split: str, max_f
     lidar = kitti.pop("_lidar_pixels")
     city = city_stats(city_folder, split, lidar, max_frames)
     keys = ["frames", "horizon_row", "sky", "mean_r", "mean_g", "mean_b", "std_r", "std_g", "std_b", "grad",
-            *depth_bin_names()]
+            *depth_bin_names(), *row_band_names()]
     diff = {k: city[k] - kitti[k] for k in keys if k != "frames"}
     return [{"source": "KITTI", **{k: kitti[k] for k in keys}},
             {"source": f"virtual city ({split}, car)", **{k: city[k] for k in keys}},

@@ -11,7 +11,7 @@ from fcndepth.tasks import run_task
 from fcndepth.virtual_city import classes as C
 from fcndepth.virtual_city.effects import EffectsConfig, apply_camera, apply_haze, sample_effects
 from fcndepth.virtual_city.noise import noise2
-from fcndepth.virtual_city.realism import city_stats, depth_bin_names, kitti_stats
+from fcndepth.virtual_city.realism import city_stats, depth_bin_names, kitti_stats, row_band_names
 from fcndepth.virtual_city.source import VirtualCitySource
 from fcndepth.virtual_city.trajectory import CAR_HEIGHT_M, collides, pose_from_angles, sample_trajectory
 from fcndepth.virtual_city.world import WorldConfig, generate_world
@@ -114,6 +114,9 @@ class TestRealism:
         assert 0.40 < stats["horizon_row"] < 0.55
         assert abs(sum(stats[k] for k in depth_bin_names()) - 1) < 1e-9
         assert 0 <= stats["sky"] < 0.5
+        # The per-row profile: lower rows see nearer ground, and the bottom band is a few metres away.
+        profile = [stats[k] for k in row_band_names()]
+        assert profile[-1] < profile[2] and 2.0 < profile[-1] < 10.0
 
     def test_city_statistics(self, tmp_path):
         src = VirtualCitySource(root=str(tmp_path), height=32, width=96, sequences={"train": 1},
