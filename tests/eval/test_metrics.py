@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import json
 import math
 from importlib.resources import files
 
@@ -321,7 +322,8 @@ def test_shared_counted_pixels_equal_a_plain_update(crop, median_scaling, pred_h
     for scale in (1.0, 1.3):  # two "conditions" of one batch
         plain.update(tp * scale, tg, tv)
         shared.update(tp * scale, tg, tv, counted=counted)
-    assert shared.records == plain.records
+    # JSON text compares NaN (undefined boundary errors on this scattered mask) equal to NaN.
+    assert json.dumps(shared.records) == json.dumps(plain.records)
     other = DepthEvaluator(1e-3, 40.0, crop, median_scaling)
     with pytest.raises(ShapeError, match="metrics counted"):
         other.update(tp, tg, tv, counted=counted)
