@@ -381,3 +381,20 @@ class TestBadInput:
         with pytest.raises(ConfigError, match="no colormap 'rainbowish'"):
             predict.run(self._cfg(compose_cfg, tmp_path, ckpt, folder, "task.colormap=rainbowish"))
         assert not (tmp_path / "run" / "predictions.csv").exists()
+
+
+def test_predict_on_kitti_object_frames_of_three_sizes(compose_cfg, tmp_path):
+    from fcndepth.checkpoint import save_checkpoint
+    from tests.conftest import shared_path
+    from tests.training_helpers import SMALL_MODEL, meta, small_model
+
+    root = shared_path("kitti_object")
+    ckpt = save_checkpoint(tmp_path / "small.pt", {
+        "model": small_model().state_dict(), "model_config": SMALL_MODEL,
+        "meta": {**meta(), "flow": {"_target_": "fcndepth.flow.zero.ZeroFlow"}, "single_frames": True}})
+    out = tmp_path / "real"
+    result = predict.run(compose_cfg(["task=predict", "data=kitti_object", f"data.root={root}", "data.height=32",
+                                      "data.width=64", f"ckpt={ckpt}", "device=cpu", "task.progress=false",
+                                      f"paths.output_dir={out}"]))
+    assert result["n_frames"] == 8  # full-resolution ground truth of 1224x370 to 1242x375 no longer batched
+    assert json.loads((out / "predict.json").read_text())["frames_without_prev"][0] == "000000"

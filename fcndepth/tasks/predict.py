@@ -137,6 +137,25 @@ class ResizedDataset(Dataset):
         return out
 
 
+class PredictionItems(Dataset):
+    """Items of ``dataset`` with only the keys prediction reads (:data:`ITEM_KEYS`, and the exact flow for
+    ``flow=gt``).
+
+    Depth ground truth is dropped before batching: a source whose depth comes at each frame's own size (KITTI
+    object frames of 1224x370 to 1242x375) would otherwise not stack into a batch.
+    """
+
+    def __init__(self, dataset: Dataset) -> None:
+        self.dataset = dataset
+
+    def __len__(self) -> int:
+        return len(self.dataset)
+
+    def __getitem__(self, i: int) -> dict[str, Any]:
+        item = self.dataset[i]
+        return {k: item[k] for k in (*ITEM_KEYS, "flow_gt", "flow_valid") if k in item}
+
+
 def fit_resolution(dataset: Dataset, data_hw: tuple[int, int], model_hw: tuple[int, int], mode: str,
                    ckpt: Path) -> tuple[Dataset, tuple[int, int]]:
     """Return ``(dataset, (H, W) the model runs at)`` after applying ``task.resolution`` to a resolution mismatch.
@@ -222,6 +241,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         dataset = Subset(dataset, range(min(len(dataset), int(opts.max_frames))))
     data_hw, model_hw = (int(source.height), int(source.width)), (int(meta["height"]), int(meta["width"]))
     dataset, run_hw = fit_resolution(dataset, data_hw, model_hw, str(opts.resolution), ckpt)
+    dataset = PredictionItems(dataset)
     flow_backend, flow_text = _flow_backend(cfg, meta, source, dataset, ckpt, run_hw != data_hw)
     flow_norm = FlowNormalization.from_dict(meta["flow_input"])
     max_m = opts.colour_max_depth_m
