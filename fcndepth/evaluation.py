@@ -177,6 +177,30 @@ class ExampleCollector:
             })
 
 
+def evaluate_references(
+    refs: Mapping[str, torch.nn.Module],
+    loader: DataLoader,
+    make_evaluator: Callable[[], Any],
+    flow_norm: FlowNormalization,
+    device: torch.device,
+    desc: str = "evaluate",
+    progress: bool = True,
+) -> tuple[dict[str, dict[str, float]], list[dict[str, Any]]]:
+    """Return ``({name: metrics}, per-image records tagged with "model")`` of reference baselines on ``loader``.
+
+    Each reference gets its own evaluator from ``make_evaluator()`` and runs in fp32 without flow (the
+    baselines read neither).
+    """
+    results: dict[str, dict[str, float]] = {}
+    records: list[dict[str, Any]] = []
+    for name, ref in refs.items():
+        ev = make_evaluator()
+        results[name] = evaluate_model(ref, loader, ev, None, flow_norm, device, "fp32", desc=f"{desc} {name}",
+                                       progress=progress)
+        records += [{"model": name, **r} for r in ev.records]
+    return results, records
+
+
 def model_config_by_name(cfg: DictConfig, name: str) -> DictConfig:
     """Return the resolved ``conf/model/<name>.yaml`` as it would compose into ``cfg`` (``model=<name>``).
 

@@ -21,8 +21,7 @@ from torch.utils.data import Dataset
 from fcndepth.data.fit import FrameFit
 from fcndepth.errors import ConfigError, DataError
 from fcndepth.io.png import read_rgb
-
-DEFAULT_FOCAL_REL_WIDTH = 0.58
+from fcndepth.models.camera import kitti_like_intrinsics
 
 
 def _natural_key(path: Path) -> list:
@@ -30,9 +29,11 @@ def _natural_key(path: Path) -> list:
 
 
 def default_intrinsics(height: int, width: int) -> np.ndarray:
-    """Return a KITTI-like (3, 3) K for an (height, width) frame: f = 0.58·width, centre principal point."""
-    f = DEFAULT_FOCAL_REL_WIDTH * width
-    return np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
+    """Return a KITTI-like (3, 3) float64 K for an (height, width) frame: f = 0.58·width, centre principal point.
+
+    The same K the camera-aware models assume without one (:func:`fcndepth.models.camera.kitti_like_intrinsics`).
+    """
+    return kitti_like_intrinsics(height, width).numpy()
 
 
 class FolderSource:

@@ -31,14 +31,31 @@ from fcndepth.checks import check_shape
 from fcndepth.errors import ShapeError
 
 CAMERA_CHANNELS = 3
-# KITTI's left colour camera: f ≈ 721 px over a 1242 px wide frame.
-DEFAULT_FOCAL_REL_WIDTH = 0.58
 
 
 def kitti_like_intrinsics(height: int, width: int, dtype: torch.dtype = torch.float64) -> torch.Tensor:
     """Return a (3, 3) K for an (height, width) frame: f = 0.58·width, principal point at the centre."""
-    f = 0.58 * width  # DEFAULT_FOCAL_REL_WIDTH, written out for TorchScript
+    f = 0.58 * width  # KITTI's left colour camera: f ≈ 721 px over a 1242 px wide frame
     return torch.tensor([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]], dtype=dtype)
+
+
+def _intrinsics(K: torch.Tensor | None, batch: int, height: int, width: int, device: torch.device) -> torch.Tensor:
+    """Return ``K`` (or the KITTI-like default for every image) as float32 (B, 3, 3) on ``device``."""
+    if K is None:
+        K = kitti_like_intrinsics(height, width, torch.float32).expand(batch, 3, 3)
+    return K.to(device=device, dtype=torch.float32)
+
+
+def _ground_share(ray_y: torch.Tensor, camera_height_m: float, far_m: float, min_depth_m: float,
+                  max_depth_m: float) -> torch.Tensor:
+    """Return the flat ground's depth as a share of the log range, unclamped (``far_m`` at and above the horizon).
+
+    A ray ``ray_y`` below the optical axis meets a ground plane ``camera_height_m`` down at
+    ``z = camera_height_m / ray_y``; rays that never meet it, or meet it beyond ``far_m``, take ``far_m``.
+    """
+    ground_m = camera_height_m / ray_y.clamp_min(camera_height_m / far_m)
+    log_min, log_range = math.log(min_depth_m), math.log(max_depth_m) - math.log(min_depth_m)
+    return (torch.log(ground_m) - log_min) / log_range
 
 
 def camera_channels(
@@ -64,19 +81,15 @@ def camera_channels(
         >>> round(c[0, 1, 3, 0].item(), 6)  # ray_y of the bottom row: (3 - 1) / 10
         0.2
     """
-    if K is None:
-        K = kitti_like_intrinsics(height, width, torch.float32).expand(batch, 3, 3)
-    K = K.to(device=device, dtype=torch.float32)
+    K = _intrinsics(K, batch, height, width, device)
     fx, fy = K[:, 0, 0].view(-1, 1, 1), K[:, 1, 1].view(-1, 1, 1)
     cx, cy = K[:, 0, 2].view(-1, 1, 1), K[:, 1, 2].view(-1, 1, 1)
     u = torch.arange(width, dtype=torch.float32, device=K.device).view(1, 1, width)
     v = torch.arange(height, dtype=torch.float32, device=K.device).view(1, height, 1)
     ray_x = ((u - cx) / fx).expand(-1, height, -1)
     ray_y = ((v - cy) / fy).expand(-1, -1, width)
-    log_min, log_range = math.log(min_depth_m), math.log(max_depth_m) - math.log(min_depth_m)
     # Rays at or above the horizon never meet the ground: they take the far end of the range.
-    ground_m = camera_height_m / ray_y.clamp_min(camera_height_m / max_depth_m)
-    ground = ((torch.log(ground_m) - log_min) / log_range).clamp(0.0, 1.0)
+    ground = _ground_share(ray_y, camera_height_m, max_depth_m, min_depth_m, max_depth_m).clamp(0.0, 1.0)
     return torch.stack([ray_x, ray_y, ground], dim=1).to(dtype)
 
 
@@ -103,15 +116,10 @@ def ground_prior_score(
         >>> round(float(torch.sigmoid(z[0, 0, 3, 0])), 4)  # row 3: 2 m / 0.2 = 10 m, log 10 / log 100
         0.5
     """
-    if K is None:
-        K = kitti_like_intrinsics(height, width, torch.float32).expand(batch, 3, 3)
-    K = K.to(device=device, dtype=torch.float32)
+    K = _intrinsics(K, batch, height, width, device)
     fy, cy = K[:, 1, 1].view(-1, 1, 1, 1), K[:, 1, 2].view(-1, 1, 1, 1)
     v = torch.arange(height, dtype=torch.float32, device=K.device).view(1, 1, height, 1)
-    ray_y = (v - cy) / fy
-    ground_m = camera_height_m / ray_y.clamp_min(camera_height_m / far_m)
-    log_min, log_range = math.log(min_depth_m), math.log(max_depth_m) - math.log(min_depth_m)
-    share = ((torch.log(ground_m) - log_min) / log_range).clamp(1e-4, 1.0 - 1e-4)
+    share = _ground_share((v - cy) / fy, camera_height_m, far_m, min_depth_m, max_depth_m).clamp(1e-4, 1.0 - 1e-4)
     return (torch.log(share) - torch.log1p(-share)).expand(-1, -1, -1, width)
 
 

@@ -29,6 +29,7 @@ from fcndepth.evaluation import (
     LoadOnly,
     check_data_for_inputs,
     evaluate_model,
+    evaluate_references,
     evaluation_fields,
     make_loader,
     reference_models,
@@ -117,11 +118,10 @@ def evaluate_checkpoint(
     ref_names = [r for r in opts.references if r != name]
     fit_set = source.dataset("train") if "train" in source.splits else None
     refs = reference_models(cfg, ref_names, fit_set, device, opts.reference_fit_frames)
-    for ref_name, ref in refs.items():
-        ev = instantiate(cfg.metrics)
-        results[ref_name] = evaluate_model(ref, loader, ev, None, flow_norm, device, "fp32",
-                                           desc=f"evaluate {ref_name}", progress=bool(opts.progress))
-        records += [{"model": ref_name, **r} for r in ev.records]
+    ref_results, ref_records = evaluate_references(refs, loader, lambda: instantiate(cfg.metrics), flow_norm, device,
+                                                   progress=bool(opts.progress))
+    results.update(ref_results)
+    records += ref_records
     facts = {
         "checkpoint": str(ckpt),
         "model": f"{name} (inputs {meta['inputs']}, {meta.get('epoch', 0)} epochs, config {meta['config_hash']})",

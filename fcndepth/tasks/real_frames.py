@@ -8,7 +8,6 @@ own previous frame (zero motion), as the model will see a single frame in use.
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,10 +18,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from fcndepth.eval.figures import qualitative_grid
 from fcndepth.eval.report import results_caption
-from fcndepth.evaluation import ExampleCollector, evaluate_model, make_loader, reference_models
+from fcndepth.evaluation import ExampleCollector, evaluate_model, evaluate_references, make_loader, reference_models
 from fcndepth.flow.normalize import FlowNormalization
-
-log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -73,21 +70,24 @@ def evaluate_real_frames(
     name = str(meta["model_name"])
     flow_norm = FlowNormalization.from_dict(meta["flow_input"])
     examples = ExampleCollector(int(real.get("num_examples", 4)), stride=max(1, len(dataset) // 4))
+    with_prev: list[bool] = []
+
+    def on_batch(batch, pred, image_t, image_prev):
+        examples(batch, pred, image_t, image_prev)
+        with_prev.extend(bool(p) for p in batch["has_prev"])
+
     evaluator = instantiate(real.metrics)
-    results = {name: evaluate_model(model, loader, evaluator, flow_backend if model.inputs == "image+flow" else None,
-                                    flow_norm, device, precision, on_batch=examples,
-                                    desc=f"real frames {name}", progress=progress)}
-    records = [{"model": name, "split": "real", **r} for r in evaluator.records]
+    results = {name: evaluate_model(model, loader, evaluator, flow_backend, flow_norm, device, precision,
+                                    on_batch=on_batch, desc=f"real frames {name}", progress=progress)}
+    records = [{"model": name, **r} for r in evaluator.records]
     refs = reference_models(cfg, [r for r in real.references if r != name], None, device)
-    for ref_name, ref in refs.items():
-        ev = instantiate(real.metrics)
-        results[ref_name] = evaluate_model(ref, loader, ev, None, flow_norm, device, "fp32",
-                                           desc=f"real frames {ref_name}", progress=progress)
-        records += [{"model": ref_name, "split": "real", **r} for r in ev.records]
-    n_prev = sum(bool(dataset[i]["has_prev"]) for i in range(len(dataset)))
+    ref_results, ref_records = evaluate_references(refs, loader, lambda: instantiate(real.metrics), flow_norm,
+                                                   device, desc="real frames", progress=progress)
+    results.update(ref_results)
+    records = [{**r, "split": "real"} for r in records + ref_records]
     facts = {"data": source.describe(), "split": "real frames", "n_images": evaluator.n_images,
-             "flow": (f"{flow_backend!r}; {n_prev} of {len(dataset)} frames with a previous frame, the others "
-                      "as their own previous frame (zero motion)") if model.inputs == "image+flow" else None}
+             "flow": (f"{flow_backend!r}; {sum(with_prev)} of {len(with_prev)} frames with a previous frame, the "
+                      "others as their own previous frame (zero motion)") if model.inputs == "image+flow" else None}
     caption = results_caption(evaluator.describe(), facts, list(refs))
     figure = None
     if examples.examples:
