@@ -34,7 +34,7 @@ from fcndepth.data.kitti_raw import GT_RESOLUTIONS
 from fcndepth.data.lidar import project_to_depth, read_velodyne_bin, velo_to_image_matrix
 from fcndepth.errors import ConfigError, DataError
 from fcndepth.io.kitti_text import ObjectLabel, calib_matrix, read_kitti_calib, read_object_labels
-from fcndepth.io.png import image_size, read_rgb
+from fcndepth.io.png import read_rgb
 
 REQUIRED_FOLDERS = ("image_2", "velodyne", "calib")
 MIN_DEPTH_M = 1e-3
@@ -240,16 +240,16 @@ class KittiObjectDataset(Dataset):
     def __getitem__(self, i: int) -> dict:
         src, stem = self.source, self.stems[i]
         paths = src.frame_paths(stem)
-        h, w = image_size(paths["image"])
+        image = read_rgb(paths["image"])
+        h, w = image.shape[:2]
         fh, fw = src.full_hw
         if h > fh or w > fw:
             raise DataError(f"{paths['image']}: a {h}x{w} frame exceeds data.full_height x data.full_width = {fh}x{fw}")
         calib = read_object_calibration(paths["calib"], h, w)
-        image = read_rgb(paths["image"])
         prev_path = src.require_root() / "prev_2" / f"{stem}_01.png"
         has_prev = prev_path.is_file()
-        prev = read_rgb(prev_path) if has_prev else image
-        if prev.shape != image.shape:
+        prev = read_rgb(prev_path) if has_prev else None
+        if prev is not None and prev.shape != image.shape:
             got = f"{prev.shape[1]}x{prev.shape[0]}"
             raise DataError(f"{prev_path}: previous frame is {got}, {paths['image']} is {w}x{h}")
         depth, valid = src.ground_truth(stem, calib)
@@ -262,9 +262,13 @@ class KittiObjectDataset(Dataset):
         valid_full = np.zeros((1, fh, fw), bool)
         depth_full[0, :h, :w] = depth
         valid_full[0, :h, :w] = valid
+        image_t = torch.from_numpy(fit.image(image, str(paths["image"])).transpose(2, 0, 1).copy())
+        # Without a previous frame the current one stands in for it (fitted once, copied).
+        image_prev = (torch.from_numpy(fit.image(prev, str(prev_path)).transpose(2, 0, 1).copy())
+                      if prev is not None else image_t.clone())
         return {
-            "image_t": torch.from_numpy(fit.image(image, str(paths["image"])).transpose(2, 0, 1).copy()),
-            "image_prev": torch.from_numpy(fit.image(prev, str(prev_path)).transpose(2, 0, 1).copy()),
+            "image_t": image_t,
+            "image_prev": image_prev,
             "depth": torch.from_numpy(np.where(net_valid, net_depth, 0.0).astype(np.float32)[None]),
             "valid": torch.from_numpy(net_valid[None].copy()),
             "K": torch.from_numpy(fit.intrinsics(calib.K, h, w).astype(np.float32)),
