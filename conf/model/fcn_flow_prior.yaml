@@ -16,3 +16,6 @@ ground_prior: true
 ground_prior_far_m: 80.0
 # The prior's street walls, this far to either side of the camera (0: the flat road alone; docs/models.md).
 street_half_width_m: 0.0
+# Rescale each map so that the road just ahead lies at the flat road's depth: the camera height sets the scale
+# (fcndepth.models.camera.anchor_to_road; car cameras only).
+road_anchor: false

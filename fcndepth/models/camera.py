@@ -170,6 +170,45 @@ def ground_prior_score(
     return torch.log(share) - torch.log1p(-share)
 
 
+def anchor_band(height: int, width: int) -> tuple[int, int, int]:
+    """Return ``(first_row, first_col, end_col)`` of the road-anchor band of an ``height`` × ``width`` map.
+
+    The band is the bottom eighth of the rows (about 5-8 m ahead of a car camera at 1.65 m with KITTI's K) and
+    the middle 40 % of the columns (the car's own lane), each rounded half up; integer arithmetic, so that it
+    compiles under TorchScript.
+    """
+    first_row = height - max(1, (height + 4) // 8)
+    first_col, end_col = (3 * width + 5) // 10, (7 * width + 5) // 10
+    return first_row, first_col, max(end_col, first_col + 1)
+
+
+def anchor_to_road(depth: torch.Tensor, K: torch.Tensor | None, camera_height_m: float, min_depth_m: float,
+                   max_depth_m: float) -> torch.Tensor:
+    """Return ``depth`` (B, 1, H, W) rescaled per image so that the road just ahead is the flat road's.
+
+    A monocular network knows depth only up to a scale that it has to guess from appearance, and a guess
+    learnt on rendered frames drifts on real ones. A car camera knows its height, and the road a few metres
+    ahead is a flat plane that height below it: the scale is fixed by requiring the median of
+    ``log(depth / road)`` over :func:`anchor_band` (the bottom rows, middle columns) to be zero, ``road``
+    being the flat road of K and ``camera_height_m``. The median keeps a car stopped close ahead, covering
+    part of the band, from moving the scale. The result is clamped to ``[min_depth_m, max_depth_m]``.
+    TorchScript-compatible.
+
+    Example:
+        >>> K = torch.tensor([[[10.0, 0, 2], [0, 10.0, 1], [0, 0, 1]]])
+        >>> road = street_depth(K, 1, 8, 5, 2.0, 50.0, 0.0, torch.device("cpu"))
+        >>> out = anchor_to_road(road * 3.0, K, 2.0, 0.1, 100.0)   # three times too far everywhere
+        >>> round(float(out[0, 0, 7, 2] / road[0, 0, 7, 2]), 4)
+        1.0
+    """
+    b, _, h, w = depth.shape
+    road = street_depth(K, b, h, w, camera_height_m, max_depth_m, 0.0, depth.device)
+    r0, c0, c1 = anchor_band(h, w)
+    log_ratio = torch.log(depth[:, :, r0:, c0:c1].float()) - torch.log(road[:, :, r0:, c0:c1])
+    shift = log_ratio.flatten(1).median(dim=1).values.view(-1, 1, 1, 1)
+    return (depth * torch.exp(-shift).to(depth.dtype)).clamp(min_depth_m, max_depth_m)
+
+
 def check_intrinsics(K: torch.Tensor | None, batch: int) -> None:
     """Raise ShapeError unless ``K`` is None or a (batch, 3, 3) float tensor with positive focal lengths."""
     if K is None:

@@ -22,7 +22,13 @@ import torch
 from torch import nn
 
 from fcndepth.errors import ConfigError
-from fcndepth.models.camera import CAMERA_CHANNELS, camera_channels, check_intrinsics, ground_prior_score
+from fcndepth.models.camera import (
+    CAMERA_CHANNELS,
+    anchor_to_road,
+    camera_channels,
+    check_intrinsics,
+    ground_prior_score,
+)
 from fcndepth.models.inputs import input_channels
 from fcndepth.models.layers import (
     LogDepthHead,
@@ -58,6 +64,10 @@ class DepthFCN(nn.Module):
         ground_prior_far_m: the prior's depth at and above the horizon.
         street_half_width_m: with ``ground_prior``, the prior is a street canyon: walls this far to either side
             of the camera (:func:`fcndepth.models.camera.street_depth`); 0 keeps the flat road alone.
+        road_anchor: rescale each predicted map so that the road just ahead of the camera (the bottom rows,
+            middle columns) lies at the flat road's depth (:func:`fcndepth.models.camera.anchor_to_road`):
+            the camera height fixes the scale instead of appearance; reads ``K``. For car cameras: a drone's
+            view of the ground is not a road ``camera_height_m`` below it.
         min_depth_m: nearest depth the network can output.
         max_depth_m: farthest depth the network can output.
 
@@ -90,6 +100,7 @@ class DepthFCN(nn.Module):
         ground_prior: bool = False,
         ground_prior_far_m: float = 80.0,
         street_half_width_m: float = 0.0,
+        road_anchor: bool = False,
     ) -> None:
         super().__init__()
         self.inputs = str(inputs)
@@ -107,6 +118,7 @@ class DepthFCN(nn.Module):
         self.ground_prior = bool(ground_prior)
         self.ground_prior_far_m = float(ground_prior_far_m)
         self.street_half_width_m = float(street_half_width_m)
+        self.road_anchor = bool(road_anchor)
         if not (self.street_half_width_m >= 0 and math.isfinite(self.street_half_width_m)):
             raise ConfigError(f"model.street_half_width_m must be a distance >= 0 (0: no walls), "
                               f"got {street_half_width_m}")
@@ -132,8 +144,8 @@ class DepthFCN(nn.Module):
     def forward(self, x: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:
         """Return (B, 1, H, W) depth in metres for the input ``x`` and intrinsics ``K`` (B, 3, 3).
 
-        ``K`` is read only with ``camera_channels`` or ``ground_prior`` (None: the KITTI-like default for the
-        input size).
+        ``K`` is read only with ``camera_channels``, ``ground_prior`` or ``road_anchor`` (None: the KITTI-like
+        default for the input size).
 
         Raises:
             ShapeError: if ``x`` is not (B, in_channels, H, W) float with H and W multiples of 16, or ``K``
@@ -160,12 +172,15 @@ class DepthFCN(nn.Module):
             score = score.float() + ground_prior_score(K, x.shape[0], x.shape[2], x.shape[3], self.camera_height_m,
                                                        self.ground_prior_far_m, self.min_depth_m, self.max_depth_m,
                                                        device=x.device, street_half_width_m=self.street_half_width_m)
-        return self.head(score)
+        depth = self.head(score)
+        if self.road_anchor:
+            depth = anchor_to_road(depth, K, self.camera_height_m, self.min_depth_m, self.max_depth_m)
+        return depth
 
     def _check(self, x: torch.Tensor, K: torch.Tensor | None) -> None:
         if checks_enabled():
             check_model_input(x, self.in_channels, DOWNSAMPLE, type(self).__name__)
-            if self.camera_channels or self.ground_prior:
+            if self.camera_channels or self.ground_prior or self.road_anchor:
                 check_intrinsics(K, x.shape[0])
 
     def extra_repr(self) -> str:
@@ -173,7 +188,8 @@ class DepthFCN(nn.Module):
         return (
             f"inputs={self.inputs!r}, widths={self.widths}, decoder_widths={self.decoder_widths}, skip={self.skip}, "
             f"depth_range_m=({self.min_depth_m}, {self.max_depth_m}), camera_channels={self.camera_channels}, "
-            f"ground_prior={self.ground_prior}, street_half_width_m={self.street_half_width_m}"
+            f"ground_prior={self.ground_prior}, street_half_width_m={self.street_half_width_m}, "
+            f"road_anchor={self.road_anchor}"
         )
 
 

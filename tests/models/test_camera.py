@@ -154,3 +154,71 @@ class TestGroundPrior:
 
     def test_far_depth_unchecked_without_the_prior(self) -> None:
         assert not DepthFCN(widths=TINY, max_depth_m=40.0).ground_prior
+
+
+class TestRoadAnchor:
+    """anchor_to_road against a numpy reference: per image, the band's median log ratio to the flat road is 0."""
+
+    K = torch.tensor([[[37.0, 0, 31.5], [0, 37.0, 14.2], [0, 0, 1]], [[30.0, 0, 30.0], [0, 33.0, 17.9], [0, 0, 1]]])
+
+    @staticmethod
+    def road(K: np.ndarray, h: int, w: int, cam_h: float, far: float) -> np.ndarray:
+        ray = (np.arange(h, dtype=np.float64) - K[1, 2]) / K[1, 1]
+        z = np.where(ray > cam_h / far, cam_h / np.maximum(ray, 1e-12), far)
+        return np.repeat(z[:, None], w, axis=1)
+
+    def test_band_is_bottom_eighth_middle_two_fifths(self) -> None:
+        from fcndepth.models.camera import anchor_band
+
+        assert anchor_band(32, 64) == (28, 19, 45)  # 32 / 8 = 4 rows; round(19.2), round(44.8)
+        assert anchor_band(128, 416) == (112, 125, 291)
+        assert anchor_band(8, 5) == (7, 2, 4)
+
+    def test_against_numpy(self) -> None:
+        from fcndepth.models.camera import anchor_to_road
+
+        gen = torch.Generator().manual_seed(3)
+        depth = torch.exp(torch.rand(2, 1, 32, 64, generator=gen, dtype=torch.float64) * 4.0).float()
+        got = anchor_to_road(depth, self.K, 1.65, 0.5, 200.0)
+        for i in range(2):
+            road = self.road(self.K[i].double().numpy(), 32, 64, 1.65, 200.0)
+            d = depth[i, 0].double().numpy()
+            # torch's median of an even count is the lower of the two middle values
+            ratios = np.sort(np.log(d[28:, 19:45] / road[28:, 19:45]).ravel())
+            shift = ratios[(ratios.size - 1) // 2]
+            expect = np.clip(d * np.exp(-shift), 0.5, 200.0)
+            np.testing.assert_allclose(got[i, 0].numpy(), expect, rtol=2e-5)
+
+    def test_scale_is_undone_and_a_near_car_in_the_band_does_not_move_it(self) -> None:
+        from fcndepth.models.camera import anchor_to_road, street_depth
+
+        road = street_depth(self.K, 2, 32, 64, 1.65, 80.0, 0.0, CPU)
+        scene = road.clone()
+        scene[:, :, 26:, 19:27] = 2.0  # a car's bumper over a third of the band's columns
+        torch.testing.assert_close(anchor_to_road(scene * 2.7, self.K, 1.65, 0.5, 200.0), scene, rtol=1e-5, atol=0)
+
+    def test_network_output_is_anchored_and_in_range(self) -> None:
+        from fcndepth.models.camera import anchor_band, street_depth
+
+        torch.manual_seed(0)
+        net = DepthFCN(widths=TINY, camera_channels=True, ground_prior=True, road_anchor=True).eval()
+        with torch.no_grad():
+            torch.nn.init.normal_(net.up3.weight, std=0.5)
+            out = net(torch.rand(2, 5, 32, 64), K=self.K)
+        road = street_depth(self.K, 2, 32, 64, 1.65, 200.0, 0.0, CPU)
+        r0, c0, c1 = anchor_band(32, 64)
+        med = torch.log(out[:, :, r0:, c0:c1] / road[:, :, r0:, c0:c1]).flatten(1).median(dim=1).values
+        torch.testing.assert_close(med, torch.zeros(2), atol=1e-5, rtol=0)
+        assert float(out.min()) >= 0.5 and float(out.max()) <= 200.0
+
+    def test_anchor_needs_valid_intrinsics(self) -> None:
+        net = DepthFCN(widths=TINY, road_anchor=True)
+        with pytest.raises(ShapeError):
+            net(torch.rand(2, 5, 32, 64), K=torch.eye(3)[None])
+
+    def test_scripted_matches_eager(self) -> None:
+        torch.manual_seed(1)
+        net = DepthFCN(widths=TINY, camera_channels=True, ground_prior=True, road_anchor=True).eval()
+        x = torch.rand(2, 5, 32, 64)
+        with torch.no_grad():
+            torch.testing.assert_close(torch.jit.script(net)(x, self.K), net(x, K=self.K), rtol=1e-5, atol=1e-5)
