@@ -62,6 +62,12 @@ META_KEYS = (
 HASHED_SECTIONS = ("model", "data", "flow", "flow_input", "loss", "augment", "trainer", "seed")
 UNHASHED_TRAINER_KEYS = ("resume", "overwrite", "num_workers", "progress", "checkpoint_every_steps")
 UNHASHED_DATA_KEYS = ("root", "cache_dir", "data_dir", "workers", "num_workers", "device", "auto_prepare")
+# Options added after runs were trained without them, with the value that changes nothing: a key holding it is
+# left out of the hash, so a run started before the option existed still resumes with the newer yaml.
+NEUTRAL_KEYS = {
+    "model": {"road_anchor": False},
+    "trainer": {"zoom_prob": 0.0, "max_zoom": 1.3},
+}
 
 
 def config_hash(cfg: DictConfig | Mapping[str, Any], exclude: tuple[str, ...] = ()) -> str:
@@ -78,6 +84,9 @@ def config_hash(cfg: DictConfig | Mapping[str, Any], exclude: tuple[str, ...] = 
     if isinstance(picked.get("data"), dict):
         # Where the data lies and how it is loaded or rendered does not change what the model learnt.
         picked["data"] = {k: v for k, v in picked["data"].items() if k not in UNHASHED_DATA_KEYS}
+    for section, neutral in NEUTRAL_KEYS.items():
+        if isinstance(picked.get(section), dict):
+            picked[section] = {k: v for k, v in picked[section].items() if k not in neutral or v != neutral[k]}
     for entry in exclude:
         section, key = entry.split(".", 1)
         if isinstance(picked.get(section), dict):

@@ -341,3 +341,11 @@ class TestConfigHash:
     def test_changes_with_what_the_model_learns(self):
         assert config_hash(self.BASE) != config_hash({**self.BASE, "trainer": {"lr": 1e-2, "resume": None}})
         assert config_hash(self.BASE) != config_hash({**self.BASE, "seed": 1})
+
+    def test_options_added_later_hash_like_their_absence_at_their_neutral_value(self):
+        # A run trained before road_anchor / zoom_prob existed resumes under the newer yamls, which hold them off.
+        newer = {**self.BASE, "model": {"widths": [1, 2], "road_anchor": False},
+                 "trainer": {"lr": 1e-3, "resume": None, "zoom_prob": 0.0, "max_zoom": 1.3}}
+        assert config_hash(self.BASE) == config_hash(newer)
+        assert config_hash(self.BASE) != config_hash({**newer, "model": {"widths": [1, 2], "road_anchor": True}})
+        assert config_hash(self.BASE) != config_hash({**newer, "trainer": {"lr": 1e-3, "zoom_prob": 0.5}})

@@ -72,6 +72,13 @@ class TestPairRecipe:
         # PairDataset's c_x is W / 2 = 32 on a 64 px grid: mirrored it is 63 - 32 = 31.
         assert set(flow.cx) == {32.0, 31.0}
 
+    def test_zoomed_pairs_come_with_zoomed_k(self, tmp_path):
+        trainer = make_trainer(tmp_path, epochs=1, zoom_prob=1.0, max_zoom=1.5)
+        trainer.flow_backend = flow = RecordingFlow()
+        trainer.fit(PairDataset(4))
+        # Every pair zoomed by s in (1, 1.5]: c_x = s (32 - x0 + 0.5) - 0.5 moves off 32 (x0 = 0 would need s = 1).
+        assert flow.cx and all(c != 32.0 for c in flow.cx)
+
 
 class TestTensorBoard:
     def test_event_file_holds_the_history(self, tmp_path):

@@ -43,3 +43,7 @@ static_pair_prob: 0.3
 recolour_prob: 0.0
 # Also write a TensorBoard log in <run>/tensorboard (needs the optional extra: pip install -e ".[tensorboard]").
 tensorboard: false
+# Share of training pairs zoomed into a random window (crop and resize back, K adjusted, flow scaled) and the
+# largest zoom (fcndepth.training.pairs.zoom_pairs; docs/training.md).
+zoom_prob: 0.0
+max_zoom: 1.3

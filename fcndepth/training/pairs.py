@@ -13,6 +13,11 @@
   between them is unchanged). The virtual city paints its façades, cars and foliage from small palettes; a
   network that reads depth from those colours has learned the city, not the geometry, and real frames have
   other colours. Grey pixels stay grey: brightness and shading, the cues that transfer, are kept.
+- :func:`zoom_pairs` crops a random window of chosen pairs and resizes it back to the full size: the pair a
+  camera with a longer focal length, pointed a little elsewhere, would have seen from the same place. ``K``
+  follows (``f → s·f``, the principal point moves with the window), depth and pose are unchanged, the exact
+  flow is multiplied by the zoom. The city renders one focal length and one horizon row; real cameras (and
+  KITTI's own crops and resizes) vary both, and a network that reads the camera channels learns them from K.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from typing import Any
 
 import kornia
 import torch
+import torch.nn.functional as F
 
 # Fields laid out as (B, C, H, W) that mirror with the image.
 IMAGE_FIELDS = ("image_t", "image_prev", "depth", "valid", "flow_gt", "flow_valid", "class_id", "instance_id")
@@ -126,4 +132,74 @@ def recolour_pairs(batch: Mapping[str, Any], mask: torch.Tensor, generator: torc
         y = x.clone()
         y[idx] = recolour(x[idx], order[chosen], hue[chosen], saturation[chosen])
         out[key] = y
+    return out
+
+
+# Fields resampled with the nearest source pixel (no blending across depth edges, class or instance borders).
+NEAREST_FIELDS = ("depth", "valid", "flow_gt", "flow_valid", "class_id", "instance_id")
+
+
+def zoom_windows(mask: torch.Tensor, max_zoom: float, generator: torch.Generator,
+                 height: int, width: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Return the per-pair zoom ``s`` (B,) and window origin ``x0``, ``y0`` (B,) in source pixels.
+
+    ``s`` is uniform in [1, ``max_zoom``] where ``mask`` is True and 1 elsewhere; the window (``width / s`` ×
+    ``height / s`` pixels) lies uniformly inside the frame. Every pair's values are drawn, so the stream
+    does not depend on ``mask``.
+    """
+    n, dev = mask.shape[0], generator.device
+    u = torch.rand(3, n, generator=generator, device=dev, dtype=torch.float64)
+    m = mask.to(dev)
+    s = torch.where(m, 1.0 + (float(max_zoom) - 1.0) * u[0], torch.ones_like(u[0]))
+    x0 = u[1] * width * (1.0 - 1.0 / s)
+    y0 = u[2] * height * (1.0 - 1.0 / s)
+    return s, x0, y0
+
+
+def zoom_pairs(batch: Mapping[str, Any], mask: torch.Tensor, generator: torch.Generator,
+               max_zoom: float) -> dict[str, Any]:
+    """Return a copy of ``batch`` in which the pairs where ``mask`` (B,) is True are zoomed in (see module doc).
+
+    The zoomed frame's pixel ``(u', v')`` (integer indices at pixel centres, as in K) shows the source point
+    ``u = x0 + (u' + 0.5) / s - 0.5`` (``v`` likewise), so ``f' = s·f`` and ``c' = s·(c − x0 + 0.5) − 0.5``.
+    Frames are resampled bilinearly, depth, validity, classes, instances and the exact flow with the nearest
+    pixel, and the flow's vectors are multiplied by ``s``. One zoom and window per pair, the same for both of
+    its frames, drawn by :func:`zoom_windows`.
+    """
+    out = dict(batch)
+    if not bool(mask.any()):
+        return out
+    h, w = batch["image_t"].shape[-2:]
+    s, x0, y0 = zoom_windows(mask, max_zoom, generator, h, w)
+    chosen = mask.nonzero(as_tuple=True)[0]
+    s, x0, y0 = s[chosen], x0[chosen], y0[chosen]
+    # affine_grid (align_corners=False): source x = x'/s + (2 x0 / W + 1/s - 1) in normalised coordinates.
+    theta = torch.zeros(len(chosen), 2, 3, dtype=torch.float64, device=s.device)
+    theta[:, 0, 0] = theta[:, 1, 1] = 1.0 / s
+    theta[:, 0, 2] = 2.0 * x0 / w + 1.0 / s - 1.0
+    theta[:, 1, 2] = 2.0 * y0 / h + 1.0 / s - 1.0
+    for key in IMAGE_FIELDS:
+        x = out.get(key)
+        if not isinstance(x, torch.Tensor):
+            continue
+        idx = chosen.to(x.device)
+        sub = x[idx]
+        grid = F.affine_grid(theta.to(x.device, torch.float32), list(sub.shape), align_corners=False)
+        nearest = key in NEAREST_FIELDS
+        zoomed = F.grid_sample(sub.float(), grid, mode="nearest" if nearest else "bilinear",
+                               padding_mode="border", align_corners=False)
+        if key == "flow_gt":
+            zoomed = zoomed * s.to(x.device, torch.float32).view(-1, 1, 1, 1)
+        y = x.clone()
+        y[idx] = zoomed.to(x.dtype)
+        out[key] = y
+    if "K" in out:
+        K = out["K"].clone()
+        idx = chosen.to(K.device)
+        sk, x0k, y0k = (t.to(K.device, K.dtype) for t in (s, x0, y0))
+        K[idx, 0, 0] = K[idx, 0, 0] * sk
+        K[idx, 1, 1] = K[idx, 1, 1] * sk
+        K[idx, 0, 2] = sk * (K[idx, 0, 2] - x0k + 0.5) - 0.5
+        K[idx, 1, 2] = sk * (K[idx, 1, 2] - y0k + 0.5) - 0.5
+        out["K"] = K
     return out

@@ -49,6 +49,9 @@ class TrainerSettings:
             (:func:`fcndepth.training.pairs.static_pairs`).
         recolour_prob: share of training pairs given another channel order, hue and saturation, the same for
             both frames (:func:`fcndepth.training.pairs.recolour_pairs`).
+        zoom_prob: share of training pairs zoomed into a random window, K adjusted
+            (:func:`fcndepth.training.pairs.zoom_pairs`).
+        max_zoom: the largest zoom factor (uniform in [1, max_zoom]).
         tensorboard: also write the history as a TensorBoard log in ``<run>/tensorboard`` (optional extra).
 
     Raises:
@@ -80,6 +83,8 @@ class TrainerSettings:
     hflip_prob: float = 0.0
     static_pair_prob: float = 0.0
     recolour_prob: float = 0.0
+    zoom_prob: float = 0.0
+    max_zoom: float = 1.3
     tensorboard: bool = False
 
     def __post_init__(self) -> None:
@@ -106,9 +111,11 @@ class TrainerSettings:
             raise ConfigError(f"trainer.lr_min_factor must be in [0, 1], got {self.lr_min_factor}")
         if any(not 0 < m < 1 for m in self.lr_milestones) or list(self.lr_milestones) != sorted(self.lr_milestones):
             raise ConfigError(f"trainer.lr_milestones must be increasing fractions in (0, 1), got {self.lr_milestones}")
-        for name in ("hflip_prob", "static_pair_prob", "recolour_prob"):
+        for name in ("hflip_prob", "static_pair_prob", "recolour_prob", "zoom_prob"):
             if not 0.0 <= float(getattr(self, name)) <= 1.0:
                 raise ConfigError(f"trainer.{name} must be in [0, 1], got {getattr(self, name)}")
+        if not 1.0 <= float(self.max_zoom) <= 4.0:
+            raise ConfigError(f"trainer.max_zoom must be in [1, 4], got {self.max_zoom}")
         if self.grad_clip_norm is not None and not float(self.grad_clip_norm) > 0:
             raise ConfigError(f"trainer.grad_clip_norm must be > 0 or null, got {self.grad_clip_norm}")
         if self.checkpoint_every_steps is not None and int(self.checkpoint_every_steps) < 1:

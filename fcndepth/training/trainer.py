@@ -33,7 +33,7 @@ from fcndepth.io.atomic import write_json_atomic
 from fcndepth.training.distributed import DistInfo, mean_over_processes
 from fcndepth.training.epoch_totals import EpochTotals
 from fcndepth.training.optim import build_optimizer, build_scheduler
-from fcndepth.training.pairs import draw_mask, hflip_pairs, recolour_pairs, static_pairs
+from fcndepth.training.pairs import draw_mask, hflip_pairs, recolour_pairs, static_pairs, zoom_pairs
 from fcndepth.training.resume import check_resumable, resolve_resume
 from fcndepth.training.rng import capture_rng, restore_rng
 from fcndepth.training.sampling import ResumableSampler
@@ -212,7 +212,7 @@ class Trainer:
         return float(loss.detach())
 
     def _pair_recipe(self, batch: dict[str, Any]) -> dict[str, Any]:
-        """Return ``batch`` with the settings' mirrored, motionless and recoloured pairs (no draws where p is 0)."""
+        """Return ``batch`` with the settings' mirrored, motionless, recoloured and zoomed pairs (no draws at p = 0)."""
         n = batch["image_t"].shape[0]
         flip = draw_mask(n, self.settings.hflip_prob, self.aug_gen)
         if flip is not None:
@@ -223,6 +223,9 @@ class Trainer:
         recolour = draw_mask(n, self.settings.recolour_prob, self.aug_gen)
         if recolour is not None:
             batch = recolour_pairs(batch, recolour, self.aug_gen)
+        zoom = draw_mask(n, self.settings.zoom_prob, self.aug_gen)
+        if zoom is not None:
+            batch = zoom_pairs(batch, zoom, self.aug_gen, self.settings.max_zoom)
         return batch
 
     # -- validation --------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Mirrored, motionless and recoloured training pairs: every field of the batch stays consistent with the others."""
+"""Mirrored, motionless, recoloured and zoomed training pairs: every field of a batch stays consistent with the rest."""
 
 from __future__ import annotations
 
@@ -6,7 +6,16 @@ import numpy as np
 import torch
 
 from fcndepth.augment.warp import backward_warp
-from fcndepth.training.pairs import CHANNEL_ORDERS, draw_mask, hflip_pairs, recolour, recolour_pairs, static_pairs
+from fcndepth.training.pairs import (
+    CHANNEL_ORDERS,
+    draw_mask,
+    hflip_pairs,
+    recolour,
+    recolour_pairs,
+    static_pairs,
+    zoom_pairs,
+    zoom_windows,
+)
 
 
 def batch(b: int = 3, h: int = 8, w: int = 12, seed: int = 0) -> dict:
@@ -151,3 +160,86 @@ class TestRecolour:
 
         with pytest.raises(ConfigError, match="recolour_prob"):
             TrainerSettings(recolour_prob=1.5)
+
+
+class TestZoom:
+    """zoom_pairs against scikit-image's warp and against the rays of K: the zoomed frame is the longer lens's view."""
+
+    H, W = 16, 24
+
+    def zoomed(self, x: dict, mask: torch.Tensor, seed: int = 5, max_zoom: float = 1.6) -> tuple[dict, tuple]:
+        draws = zoom_windows(mask, max_zoom, torch.Generator().manual_seed(seed), self.H, self.W)
+        return zoom_pairs(x, mask, torch.Generator().manual_seed(seed), max_zoom), draws
+
+    def test_frames_match_skimage_warp(self) -> None:
+        from skimage.transform import AffineTransform, warp
+
+        x = batch(b=2, h=self.H, w=self.W)
+        mask = torch.tensor([True, True])
+        y, (s, x0, y0) = self.zoomed(x, mask)
+        for i in range(2):
+            # output (col, row) -> source (x0 + (col + 0.5) / s - 0.5, ...), pixel centres at integer indices
+            si, xi, yi = float(s[i]), float(x0[i]), float(y0[i])
+            tf = AffineTransform(matrix=np.array([[1 / si, 0, xi + 0.5 / si - 0.5], [0, 1 / si, yi + 0.5 / si - 0.5],
+                                                  [0, 0, 1]]))
+            for key in ("image_t", "image_prev"):
+                src = x[key][i].permute(1, 2, 0).double().numpy()
+                want = warp(src, tf, order=1, mode="edge", preserve_range=True)
+                got = y[key][i].permute(1, 2, 0).double().numpy()
+                np.testing.assert_allclose(got, want, atol=2e-5)
+
+    def test_k_follows_the_rays(self) -> None:
+        # A frame whose channels are linear in the ray (u - c_x) / f_x, (v - c_y) / f_y: bilinear resampling is
+        # exact for it, so the zoomed frame must hold the rays of the zoomed K at every interior pixel.
+        x = batch(b=3, h=self.H, w=self.W)
+        K = x["K"]
+        v, u = torch.meshgrid(torch.arange(self.H, dtype=torch.float64), torch.arange(self.W, dtype=torch.float64),
+                              indexing="ij")
+        rx = (u - K[0, 0, 2].double()) / K[0, 0, 0].double()
+        ry = (v - K[0, 1, 2].double()) / K[0, 1, 1].double()
+        img = torch.stack([0.5 + 0.2 * rx, 0.5 + 0.2 * ry, torch.full_like(rx, 0.5)]).float()
+        x["image_t"] = img.expand(3, -1, -1, -1).clone()
+        mask = torch.tensor([True, False, True])
+        y, (s, _, _) = self.zoomed(x, mask)
+        Kz = y["K"].double()
+        for i in range(3):
+            want_x = 0.5 + 0.2 * (u - Kz[i, 0, 2]) / Kz[i, 0, 0]
+            want_y = 0.5 + 0.2 * (v - Kz[i, 1, 2]) / Kz[i, 1, 1]
+            got = y["image_t"][i].double()
+            np.testing.assert_allclose(got[0, 1:-1, 1:-1].numpy(), want_x[1:-1, 1:-1].numpy(), atol=1e-5)
+            np.testing.assert_allclose(got[1, 1:-1, 1:-1].numpy(), want_y[1:-1, 1:-1].numpy(), atol=1e-5)
+        assert abs(float(Kz[0, 0, 0]) - float(s[0]) * 7.0) < 1e-5 and torch.equal(y["K"][1], x["K"][1])
+
+    def test_flow_scales_and_labels_stay_labels(self) -> None:
+        x = batch(b=2, h=self.H, w=self.W)
+        x["flow_gt"] = torch.tensor([3.0, -2.0]).view(1, 2, 1, 1).expand(2, 2, self.H, self.W).clone()
+        x["class_id"] = torch.randint(0, 7, (2, 1, self.H, self.W), generator=torch.Generator().manual_seed(1))
+        mask = torch.tensor([True, False])
+        y, (s, _, _) = self.zoomed(x, mask)
+        torch.testing.assert_close(y["flow_gt"][0], x["flow_gt"][0] * float(s[0]))
+        torch.testing.assert_close(y["flow_gt"][1], x["flow_gt"][1])
+        assert y["class_id"].dtype == x["class_id"].dtype and y["valid"].dtype == torch.bool
+        assert set(y["class_id"][0].unique().tolist()) <= set(x["class_id"][0].unique().tolist())
+        assert set(y["depth"][0].unique().tolist()) <= set(x["depth"][0].unique().tolist())  # nearest: no blends
+        assert torch.equal(y["T_prev_from_t"], x["T_prev_from_t"]) and y["name"] == x["name"]
+        for key in ("image_t", "depth", "valid", "flow_valid"):
+            assert torch.equal(y[key][1], x[key][1])
+
+    def test_draws_do_not_depend_on_the_mask(self) -> None:
+        a = zoom_windows(torch.tensor([True, False, True]), 1.3, torch.Generator().manual_seed(2), 8, 8)
+        b = zoom_windows(torch.tensor([True, True, True]), 1.3, torch.Generator().manual_seed(2), 8, 8)
+        assert float(a[0][1]) == 1.0 and torch.equal(a[0][0], b[0][0]) and torch.equal(a[1][2], b[1][2])
+        s, x0, y0 = b
+        assert bool(((s >= 1) & (s <= 1.3)).all())
+        assert bool(((x0 >= 0) & (x0 + 8 / s <= 8 + 1e-9) & (y0 >= 0) & (y0 + 8 / s <= 8 + 1e-9)).all())
+
+    def test_settings_are_checked(self) -> None:
+        import pytest
+
+        from fcndepth.errors import ConfigError
+        from fcndepth.training.settings import TrainerSettings
+
+        with pytest.raises(ConfigError, match="max_zoom"):
+            TrainerSettings(max_zoom=0.5)
+        with pytest.raises(ConfigError, match="zoom_prob"):
+            TrainerSettings(zoom_prob=2.0)
