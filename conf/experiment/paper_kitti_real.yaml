@@ -13,7 +13,7 @@ defaults:
   - _self_
 
 data:
-  root: ${oc.env:KITTI_OBJECT_ROOT,../shared/data/kitti_object}
+  root: ${paths.kitti_object}
   # LiDAR points to 200 m count (the source's default keeps 80 m), so that the 200 m protocol is the paper's.
   max_depth_m: 200.0
 

@@ -5,7 +5,7 @@
 # The default root is $KITTI_OBJECT_ROOT, else the project's shared sample beside the checkout.
 data:
   _target_: fcndepth.data.kitti_object.KittiObjectSource
-  root: ${oc.env:KITTI_OBJECT_ROOT,../shared/data/kitti_object}
+  root: ${paths.kitti_object}
   # The network's resolution; predictions are resized back to each frame's own size for the metrics.
   height: ${data.height}
   width: ${data.width}

@@ -17,7 +17,7 @@ threads: null
 # Source frame: a path, or null = the first frame of image_folder if it has one, else scikit-image's astronaut.
 image: null
 # KITTI frames to take the source frame from (relative to the working folder; null: none).
-image_folder: ${oc.env:KITTI_OBJECT_ROOT,../shared/data/kitti_object}/image_2
+image_folder: ${paths.kitti_object}/image_2
 # Skip the per-image reference (for a GPU-only run, say).
 reference: true
 seed: ${seed}
