@@ -17,7 +17,10 @@ import numpy as np
 import torch
 from PIL import Image, ImageFilter
 
+from fcndepth.augment import corruptions
+from fcndepth.augment import corruptions_scene as scene
 from fcndepth.augment.pair import PairCorruption
+from fcndepth.errors import ConfigError
 
 PerImage = Callable[[np.ndarray], np.ndarray]
 
@@ -131,80 +134,157 @@ def plasma_numpy(height: int, width: int, roughness: float, rng: np.random.Gener
     return (field / max(float(field.max()), 1e-12)).astype(np.float32)
 
 
+# A reference builder: (corruption, depth_m, field, numpy generator, seed) -> (description, per-image function).
+Builder = Callable[[Any, np.ndarray, np.ndarray, np.random.Generator, int], tuple[str, PerImage]]
+
+
+def _gaussian_blur(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
+                   seed: int) -> tuple[str, PerImage]:
+    return "Pillow GaussianBlur", _pillow_blur(c.radius_px)
+
+
+def _motion_blur(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
+                 seed: int) -> tuple[str, PerImage]:
+    from fcndepth.augment.blur import motion_kernel
+
+    # The angle ours draws first from the same seed: a line at a general angle has about twice the non-zero
+    # taps of the horizontal one, and OpenCV's direct filter visits only those.
+    angle = c.sample(1, torch.empty(0), torch.Generator().manual_seed(seed))["angle_deg"]
+    k = motion_kernel(c.length_px, angle, torch.float64, torch.device("cpu")).numpy()
+    return "OpenCV filter2D", _cv2_filter(k)
+
+
+def _defocus_blur(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
+                  seed: int) -> tuple[str, PerImage]:
+    from fcndepth.augment.blur import disk_kernel
+
+    k = disk_kernel(c.radius_px, c.alias_sigma_px, torch.float64, torch.device("cpu")).numpy()
+    return "OpenCV filter2D (as ImageNet-C)", _cv2_filter(k)
+
+
+def _darken(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
+            seed: int) -> tuple[str, PerImage]:
+    return "numpy", lambda im: _u8(c.gain * _f(im) ** c.gamma)
+
+
+def _gamma(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
+           seed: int) -> tuple[str, PerImage]:
+    return "numpy", lambda im: _u8(_f(im) ** c.gamma)
+
+
+def _contrast(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
+              seed: int) -> tuple[str, PerImage]:
+    def contrast(im: np.ndarray) -> np.ndarray:
+        x = _f(im)
+        m = x.mean(axis=(0, 1), keepdims=True)
+        return _u8((x - m) * c.factor + m)
+
+    return "numpy", contrast
+
+
+def _brightness_ref(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
+                    seed: int) -> tuple[str, PerImage]:
+    return "scikit-image HSV (as ImageNet-C)", _brightness(c.delta)
+
+
+def _haze(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
+          seed: int) -> tuple[str, PerImage]:
+    t = np.exp(-c.beta_per_m * depth_m)[..., None].astype(np.float32)
+    return "numpy", lambda im: _u8(_f(im) * t + c.airlight * (1 - t))
+
+
+def _fog(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
+         seed: int) -> tuple[str, PerImage]:
+    from fcndepth.augment.weather import FIELD_REDUCTION
+
+    def fog(im: np.ndarray) -> np.ndarray:
+        # A fresh field per image, grown at the reduced size ours uses and enlarged bilinearly.
+        h, w = im.shape[:2]
+        small = plasma_numpy(-(-h // FIELD_REDUCTION), -(-w // FIELD_REDUCTION), c.roughness, rng)
+        f = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)[..., None]
+        x = _f(im)
+        peak = x.max()
+        return _u8((x + c.strength * f) * peak / (peak + c.strength))
+
+    return "numpy diamond-square field per image, as ImageNet-C", fog
+
+
+def _gaussian_noise(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
+                    seed: int) -> tuple[str, PerImage]:
+    return "numpy", lambda im: _u8(_f(im) + rng.normal(size=im.shape, scale=c.sigma).astype(np.float32))
+
+
+def _shot_noise(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
+                seed: int) -> tuple[str, PerImage]:
+    return "numpy", lambda im: _u8(rng.poisson(_f(im) * c.photons) / c.photons)
+
+
+def _low_light(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
+               seed: int) -> tuple[str, PerImage]:
+    def low_light(im: np.ndarray) -> np.ndarray:
+        dark = c.gain * _f(im) ** c.gamma
+        return _u8(rng.poisson(dark * c.photons) / c.photons + rng.normal(size=im.shape, scale=c.read_noise))
+
+    return "numpy", low_light
+
+
+def _jpeg_ref(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
+              seed: int) -> tuple[str, PerImage]:
+    return "Pillow JPEG", _jpeg(round(c.quality))
+
+
+def _pixelate_ref(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
+                  seed: int) -> tuple[str, PerImage]:
+    return "Pillow BOX resize (as ImageNet-C)", _pixelate(c.factor)
+
+
+def _rain_ref(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
+              seed: int) -> tuple[str, PerImage]:
+    return "OpenCV line", _rain(c.number_of_drops, c.drop_height_px, c.drop_width_px, rng)
+
+
+def _snow_ref(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
+              seed: int) -> tuple[str, PerImage]:
+    return "OpenCV HLS", _snow(c.snow_coefficient, c.brightness)
+
+
+# One reference per corruption class (the registry's classes; a subclass needs its own entry).
+REFERENCES: dict[type, Builder] = {
+    corruptions.PairGaussianBlur: _gaussian_blur,
+    corruptions.PairMotionBlur: _motion_blur,
+    corruptions.PairDefocusBlur: _defocus_blur,
+    corruptions.PairDarken: _darken,
+    corruptions.PairGamma: _gamma,
+    corruptions.PairContrast: _contrast,
+    corruptions.PairBrightness: _brightness_ref,
+    scene.PairHaze: _haze,
+    scene.PairFog: _fog,
+    scene.PairGaussianNoise: _gaussian_noise,
+    scene.PairShotNoise: _shot_noise,
+    scene.PairLowLight: _low_light,
+    scene.PairJpeg: _jpeg_ref,
+    scene.PairPixelate: _pixelate_ref,
+    scene.PairRain: _rain_ref,
+    scene.PairSnow: _snow_ref,
+}
+
+
 def reference_for(
     corruption: PairCorruption, depth_m: np.ndarray, field: np.ndarray, seed: int = 0
 ) -> tuple[str, PerImage]:
-    """Return ``(description, per-image function)`` of the CPU reference for ``corruption``.
+    """Return ``(description, per-image function)`` of the CPU reference for ``corruption`` (:data:`REFERENCES`).
 
     Args:
         corruption: a pair corruption from the registry.
         depth_m: (H, W) dense depth in metres for haze.
         field: (H, W) fog field in [0, 1] (the reference does not time the fractal's generation).
         seed: seed of the numpy generator for noise and rain.
+
+    Raises:
+        ConfigError: naming the corruption's class when it has no reference here.
     """
-    rng = np.random.default_rng(seed)
-    c: Any = corruption
-    kind = type(corruption).__name__
-    if kind == "PairGaussianBlur":
-        return "Pillow GaussianBlur", _pillow_blur(c.radius_px)
-    if kind == "PairMotionBlur":
-        from fcndepth.augment.blur import motion_kernel
-
-        # The angle ours draws first from the same seed: a line at a general angle has about twice the non-zero
-        # taps of the horizontal one, and OpenCV's direct filter visits only those.
-        angle = c.sample(1, torch.empty(0), torch.Generator().manual_seed(seed))["angle_deg"]
-        k = motion_kernel(c.length_px, angle, torch.float64, torch.device("cpu")).numpy()
-        return "OpenCV filter2D", _cv2_filter(k)
-    if kind == "PairDefocusBlur":
-        from fcndepth.augment.blur import disk_kernel
-
-        k = disk_kernel(c.radius_px, c.alias_sigma_px, torch.float64, torch.device("cpu")).numpy()
-        return "OpenCV filter2D (as ImageNet-C)", _cv2_filter(k)
-    if kind == "PairDarken":
-        return "numpy", lambda im: _u8(c.gain * _f(im) ** c.gamma)
-    if kind == "PairGamma":
-        return "numpy", lambda im: _u8(_f(im) ** c.gamma)
-    if kind == "PairContrast":
-        def contrast(im: np.ndarray) -> np.ndarray:
-            x = _f(im)
-            m = x.mean(axis=(0, 1), keepdims=True)
-            return _u8((x - m) * c.factor + m)
-
-        return "numpy", contrast
-    if kind == "PairBrightness":
-        return "scikit-image HSV (as ImageNet-C)", _brightness(c.delta)
-    if kind == "PairHaze":
-        t = np.exp(-c.beta_per_m * depth_m)[..., None].astype(np.float32)
-        return "numpy", lambda im: _u8(_f(im) * t + c.airlight * (1 - t))
-    if kind == "PairFog":
-        from fcndepth.augment.weather import FIELD_REDUCTION
-
-        def fog(im: np.ndarray) -> np.ndarray:
-            # A fresh field per image, grown at the reduced size ours uses and enlarged bilinearly.
-            h, w = im.shape[:2]
-            small = plasma_numpy(-(-h // FIELD_REDUCTION), -(-w // FIELD_REDUCTION), c.roughness, rng)
-            f = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)[..., None]
-            x = _f(im)
-            peak = x.max()
-            return _u8((x + c.strength * f) * peak / (peak + c.strength))
-
-        return "numpy diamond-square field per image, as ImageNet-C", fog
-    if kind == "PairGaussianNoise":
-        return "numpy", lambda im: _u8(_f(im) + rng.normal(size=im.shape, scale=c.sigma).astype(np.float32))
-    if kind == "PairShotNoise":
-        return "numpy", lambda im: _u8(rng.poisson(_f(im) * c.photons) / c.photons)
-    if kind == "PairLowLight":
-        def low_light(im: np.ndarray) -> np.ndarray:
-            dark = c.gain * _f(im) ** c.gamma
-            return _u8(rng.poisson(dark * c.photons) / c.photons + rng.normal(size=im.shape, scale=c.read_noise))
-
-        return "numpy", low_light
-    if kind == "PairJpeg":
-        return "Pillow JPEG", _jpeg(round(c.quality))
-    if kind == "PairPixelate":
-        return "Pillow BOX resize (as ImageNet-C)", _pixelate(c.factor)
-    if kind == "PairRain":
-        return "OpenCV line", _rain(c.number_of_drops, c.drop_height_px, c.drop_width_px, rng)
-    if kind == "PairSnow":
-        return "OpenCV HLS", _snow(c.snow_coefficient, c.brightness)
-    raise KeyError(f"no per-image reference for {kind}")
+    build = REFERENCES.get(type(corruption))
+    if build is None:
+        known = ", ".join(sorted(k.__name__ for k in REFERENCES))
+        raise ConfigError(f"no per-image reference for {type(corruption).__name__} (references exist for {known})")
+    return build(corruption, depth_m, field, np.random.default_rng(seed), seed)
