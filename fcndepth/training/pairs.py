@@ -178,15 +178,15 @@ def zoom_pairs(batch: Mapping[str, Any], mask: torch.Tensor, generator: torch.Ge
     theta[:, 0, 0] = theta[:, 1, 1] = 1.0 / s
     theta[:, 0, 2] = 2.0 * x0 / w + 1.0 / s - 1.0
     theta[:, 1, 2] = 2.0 * y0 / h + 1.0 / s - 1.0
+    # One sampling grid serves every field (it depends on the pairs, H and W, not on the channels).
+    grid = F.affine_grid(theta.float(), [len(chosen), 1, h, w], align_corners=False)
     for key in IMAGE_FIELDS:
         x = out.get(key)
         if not isinstance(x, torch.Tensor):
             continue
         idx = chosen.to(x.device)
-        sub = x[idx]
-        grid = F.affine_grid(theta.to(x.device, torch.float32), list(sub.shape), align_corners=False)
         nearest = key in NEAREST_FIELDS
-        zoomed = F.grid_sample(sub.float(), grid, mode="nearest" if nearest else "bilinear",
+        zoomed = F.grid_sample(x[idx].float(), grid.to(x.device), mode="nearest" if nearest else "bilinear",
                                padding_mode="border", align_corners=False)
         if key == "flow_gt":
             zoomed = zoomed * s.to(x.device, torch.float32).view(-1, 1, 1, 1)
