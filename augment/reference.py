@@ -10,7 +10,7 @@ from __future__ import annotations
 import io
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
@@ -134,46 +134,49 @@ def plasma_numpy(height: int, width: int, roughness: float, rng: np.random.Gener
     return (field / max(float(field.max()), 1e-12)).astype(np.float32)
 
 
-# A reference builder: (corruption, depth_m, field, numpy generator, seed) -> (description, per-image function).
-Builder = Callable[[Any, np.ndarray, np.ndarray, np.random.Generator, int], tuple[str, PerImage]]
+class Scene(NamedTuple):
+    """What a reference may need beyond the corruption: the frames' depth and fog field, the noise generator."""
+
+    depth_m: np.ndarray  # (H, W) dense depth in metres, for haze
+    field: np.ndarray  # (H, W) fog field in [0, 1]
+    rng: np.random.Generator  # for noise and rain
+    seed: int  # the seed ours draws its parameters from (the motion-blur angle)
 
 
-def _gaussian_blur(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
-                   seed: int) -> tuple[str, PerImage]:
+# A reference builder: (corruption, scene) -> (description, per-image function).
+Builder = Callable[[Any, Scene], tuple[str, PerImage]]
+
+
+def _gaussian_blur(c: Any, scene: Scene) -> tuple[str, PerImage]:
     return "Pillow GaussianBlur", _pillow_blur(c.radius_px)
 
 
-def _motion_blur(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
-                 seed: int) -> tuple[str, PerImage]:
+def _motion_blur(c: Any, scene: Scene) -> tuple[str, PerImage]:
     from fcndepth.augment.blur import motion_kernel
 
     # The angle ours draws first from the same seed: a line at a general angle has about twice the non-zero
     # taps of the horizontal one, and OpenCV's direct filter visits only those.
-    angle = c.sample(1, torch.empty(0), torch.Generator().manual_seed(seed))["angle_deg"]
+    angle = c.sample(1, torch.empty(0), torch.Generator().manual_seed(scene.seed))["angle_deg"]
     k = motion_kernel(c.length_px, angle, torch.float64, torch.device("cpu")).numpy()
     return "OpenCV filter2D", _cv2_filter(k)
 
 
-def _defocus_blur(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
-                  seed: int) -> tuple[str, PerImage]:
+def _defocus_blur(c: Any, scene: Scene) -> tuple[str, PerImage]:
     from fcndepth.augment.blur import disk_kernel
 
     k = disk_kernel(c.radius_px, c.alias_sigma_px, torch.float64, torch.device("cpu")).numpy()
     return "OpenCV filter2D (as ImageNet-C)", _cv2_filter(k)
 
 
-def _darken(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
-            seed: int) -> tuple[str, PerImage]:
+def _darken(c: Any, scene: Scene) -> tuple[str, PerImage]:
     return "numpy", lambda im: _u8(c.gain * _f(im) ** c.gamma)
 
 
-def _gamma(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
-           seed: int) -> tuple[str, PerImage]:
+def _gamma(c: Any, scene: Scene) -> tuple[str, PerImage]:
     return "numpy", lambda im: _u8(_f(im) ** c.gamma)
 
 
-def _contrast(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
-              seed: int) -> tuple[str, PerImage]:
+def _contrast(c: Any, scene: Scene) -> tuple[str, PerImage]:
     def contrast(im: np.ndarray) -> np.ndarray:
         x = _f(im)
         m = x.mean(axis=(0, 1), keepdims=True)
@@ -182,25 +185,22 @@ def _contrast(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Gen
     return "numpy", contrast
 
 
-def _brightness_ref(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
-                    seed: int) -> tuple[str, PerImage]:
+def _brightness_ref(c: Any, scene: Scene) -> tuple[str, PerImage]:
     return "scikit-image HSV (as ImageNet-C)", _brightness(c.delta)
 
 
-def _haze(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
-          seed: int) -> tuple[str, PerImage]:
-    t = np.exp(-c.beta_per_m * depth_m)[..., None].astype(np.float32)
+def _haze(c: Any, scene: Scene) -> tuple[str, PerImage]:
+    t = np.exp(-c.beta_per_m * scene.depth_m)[..., None].astype(np.float32)
     return "numpy", lambda im: _u8(_f(im) * t + c.airlight * (1 - t))
 
 
-def _fog(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
-         seed: int) -> tuple[str, PerImage]:
+def _fog(c: Any, scene: Scene) -> tuple[str, PerImage]:
     from fcndepth.augment.weather import FIELD_REDUCTION
 
     def fog(im: np.ndarray) -> np.ndarray:
         # A fresh field per image, grown at the reduced size ours uses and enlarged bilinearly.
         h, w = im.shape[:2]
-        small = plasma_numpy(-(-h // FIELD_REDUCTION), -(-w // FIELD_REDUCTION), c.roughness, rng)
+        small = plasma_numpy(-(-h // FIELD_REDUCTION), -(-w // FIELD_REDUCTION), c.roughness, scene.rng)
         f = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)[..., None]
         x = _f(im)
         peak = x.max()
@@ -209,42 +209,36 @@ def _fog(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generato
     return "numpy diamond-square field per image, as ImageNet-C", fog
 
 
-def _gaussian_noise(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
-                    seed: int) -> tuple[str, PerImage]:
-    return "numpy", lambda im: _u8(_f(im) + rng.normal(size=im.shape, scale=c.sigma).astype(np.float32))
+def _gaussian_noise(c: Any, scene: Scene) -> tuple[str, PerImage]:
+    return "numpy", lambda im: _u8(_f(im) + scene.rng.normal(size=im.shape, scale=c.sigma).astype(np.float32))
 
 
-def _shot_noise(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
-                seed: int) -> tuple[str, PerImage]:
-    return "numpy", lambda im: _u8(rng.poisson(_f(im) * c.photons) / c.photons)
+def _shot_noise(c: Any, scene: Scene) -> tuple[str, PerImage]:
+    return "numpy", lambda im: _u8(scene.rng.poisson(_f(im) * c.photons) / c.photons)
 
 
-def _low_light(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
-               seed: int) -> tuple[str, PerImage]:
+def _low_light(c: Any, scene: Scene) -> tuple[str, PerImage]:
     def low_light(im: np.ndarray) -> np.ndarray:
         dark = c.gain * _f(im) ** c.gamma
-        return _u8(rng.poisson(dark * c.photons) / c.photons + rng.normal(size=im.shape, scale=c.read_noise))
+        shot = scene.rng.poisson(dark * c.photons) / c.photons
+        return _u8(shot + scene.rng.normal(size=im.shape, scale=c.read_noise))
 
     return "numpy", low_light
 
 
-def _jpeg_ref(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
-              seed: int) -> tuple[str, PerImage]:
+def _jpeg_ref(c: Any, scene: Scene) -> tuple[str, PerImage]:
     return "Pillow JPEG", _jpeg(round(c.quality))
 
 
-def _pixelate_ref(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
-                  seed: int) -> tuple[str, PerImage]:
+def _pixelate_ref(c: Any, scene: Scene) -> tuple[str, PerImage]:
     return "Pillow BOX resize (as ImageNet-C)", _pixelate(c.factor)
 
 
-def _rain_ref(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
-              seed: int) -> tuple[str, PerImage]:
-    return "OpenCV line", _rain(c.number_of_drops, c.drop_height_px, c.drop_width_px, rng)
+def _rain_ref(c: Any, scene: Scene) -> tuple[str, PerImage]:
+    return "OpenCV line", _rain(c.number_of_drops, c.drop_height_px, c.drop_width_px, scene.rng)
 
 
-def _snow_ref(c: Any, depth_m: np.ndarray, field: np.ndarray, rng: np.random.Generator,
-              seed: int) -> tuple[str, PerImage]:
+def _snow_ref(c: Any, scene: Scene) -> tuple[str, PerImage]:
     return "OpenCV HLS", _snow(c.snow_coefficient, c.brightness)
 
 
@@ -287,4 +281,4 @@ def reference_for(
     if build is None:
         known = ", ".join(sorted(k.__name__ for k in REFERENCES))
         raise ConfigError(f"no per-image reference for {type(corruption).__name__} (references exist for {known})")
-    return build(corruption, depth_m, field, np.random.default_rng(seed), seed)
+    return build(corruption, Scene(depth_m, field, np.random.default_rng(seed), seed))
