@@ -16,6 +16,8 @@ import torch
 from kornia.filters import get_motion_kernel2d
 from torch import nn
 
+from fcndepth.augment._cpu import blur as _cpu
+from fcndepth.augment._cpu.planes import eligible as _cpu_eligible
 from fcndepth.augment.filtering import (
     AxisTile,
     apply_last_axis,
@@ -26,21 +28,10 @@ from fcndepth.augment.filtering import (
     filter2d_auto,
     separable_filter,
 )
-from fcndepth.augment.params import check_range
-from fcndepth.augment.planes import TILE as PLANE_TILE
-from fcndepth.augment.planes import (
-    check_layout,
-    correlate_planes,
-    disk_blur_planes,
-    separable_planes,
-    use_planes,
-)
+from fcndepth.augment.params import check_layout, check_range
 from fcndepth.checks import check_image
 
 GAUSSIAN_TRUNCATE = 4.0
-# On a CPU batch without autograd, radii below this are computed exactly on OpenCV's separable filter (its cost
-# grows with the radius: at 10 px the reduced-resolution path is about as fast, and beyond it faster).
-OPENCV_EXACT_BELOW_PX = 8.0
 # Reduced-resolution blur: one exact sample every floor(sigma / this) pixels (see decimation_step).
 DECIMATION_SIGMA_PER_STEP = 1.5
 # Tiling of the banded matrix products (outputs per tile; see blur_tile).
@@ -84,8 +75,8 @@ def gaussian_blur(image: torch.Tensor, radius_px: float, border_type: str = "rep
     ``scipy.ndimage.gaussian_filter(mode="nearest")`` to float rounding). From 3 px the blur is evaluated exactly
     every :func:`decimation_step` pixels and interpolated by cubics, within 1.5/255 (max) and 0.1/255 (mean) of
     the exact result, at a cost that no longer grows with the radius. On a CPU batch without autograd, radii
-    below ``OPENCV_EXACT_BELOW_PX`` (8 px) are computed exactly on OpenCV's separable filter, plane by plane in
-    threads (:mod:`fcndepth.augment.planes`), the input range checked in the same pass.
+    below 8 px (``_cpu.blur.OPENCV_EXACT_BELOW_PX``) are computed exactly on OpenCV's separable filter, plane by
+    plane in threads (:mod:`fcndepth.augment._cpu.blur`), the input range checked in the same pass.
 
     Args:
         image: (B, 3, H, W) float image in [0, 1].
@@ -104,17 +95,15 @@ def gaussian_blur(image: torch.Tensor, radius_px: float, border_type: str = "rep
         >>> out.shape
         torch.Size([2, 3, 32, 48])
     """
+    check_layout(image, "image")
     check_border_type(border_type)
     sigma = check_range(radius_px, "radius_px", 0.0)
-    radius = int(GAUSSIAN_TRUNCATE * sigma + 0.5)
-    if radius > 0 and sigma < OPENCV_EXACT_BELOW_PX and use_planes(image):
-        # Exact on OpenCV's separable filter, the range check in the same pass.
-        check_layout(image, "image")
-        kernel = gaussian_kernel1d(sigma)
-        return separable_planes(image, kernel, kernel, border_type, clamp_unit=True, check_name="image")
-    check_image(image, "image")
-    if radius == 0:
+    if int(GAUSSIAN_TRUNCATE * sigma + 0.5) == 0:
+        check_image(image, "image")
         return image.clone()
+    if _cpu.gaussian_blur_eligible(image, sigma):
+        return _cpu.gaussian_blur(image, gaussian_kernel1d(sigma), border_type)
+    check_image(image, "image")
     return gaussian_blur_unchecked(image, sigma, border_type, decimation_step(sigma))
 
 
@@ -139,7 +128,7 @@ def blur_tiles(sigma: float, n: int, step: int, border_type: str, dtype: torch.d
     """Return the tiles of one axis of the Gaussian blur sampled every ``step`` pixels, and the sample spacing.
 
     Cached: a sweep blurs every batch with the same few radii and sizes, and building the matrices costs about
-    as much as applying them at 128×416.
+    as much as applying them (docs/performance.md).
     """
     radius = int(GAUSSIAN_TRUNCATE * sigma + 0.5)
     if step > 1:
@@ -184,26 +173,6 @@ def _gaussian(sigma: float):
     return lambda offset: torch.exp(-0.5 * (offset / sigma) ** 2)
 
 
-def _check_input(image: torch.Tensor) -> bool:
-    """Check ``image`` as ``check_image`` does; return whether the OpenCV plane engine will filter it.
-
-    The engine checks the value range plane by plane during its own pass, so for it only the layout is checked here.
-    """
-    fast = use_planes(image)
-    if fast:
-        check_layout(image, "image")
-    else:
-        check_image(image, "image")
-    return fast
-
-
-def _unchanged(image: torch.Tensor, fast: bool) -> torch.Tensor:
-    """Return a copy of an image the op leaves as it is, after the range check the engine would have made."""
-    if fast:
-        check_image(image, "image")
-    return image.clone()
-
-
 def motion_kernel(length_px: int, angle_deg: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
     """Return the (K, K) motion-blur kernel of kornia (a centred line of ``length_px`` at ``angle_deg``), K odd.
 
@@ -227,7 +196,7 @@ def motion_blur(
 
     The kernel is kornia's ``get_motion_kernel2d`` (a centred line, bilinear rotation, sum 1). On a CPU batch
     without autograd it runs on OpenCV's direct filter over the kernel's non-zero taps, tiled
-    (:mod:`fcndepth.augment.planes`); otherwise kornia's ``filter2d`` for short kernels and the FFT for long ones.
+    (:mod:`fcndepth.augment._cpu.blur`); otherwise kornia's ``filter2d`` for short kernels and the FFT for long ones.
 
     Args:
         image: (B, 3, H, W) float image in [0, 1].
@@ -237,13 +206,20 @@ def motion_blur(
 
     Returns:
         (B, 3, H, W) blurred image.
+
+    Raises:
+        ShapeError: on a non-float, out-of-range or wrongly shaped image.
+        ConfigError: on a length below 1 or an unknown border type.
     """
-    fast = _check_input(image)
+    check_layout(image, "image")
+    check_border_type(border_type)
     if int(check_range(length_px, "length_px", 1.0)) == 1:
-        return _unchanged(image, fast)
+        check_image(image, "image")
+        return image.clone()
     kernel = motion_kernel(length_px, angle_deg, image.dtype, image.device)
-    if fast:
-        return correlate_planes(image, kernel, border_type, clamp_unit=True, check_name="image")
+    if _cpu_eligible(image):
+        return _cpu.motion_blur(image, kernel, border_type)
+    check_image(image, "image")
     return filter2d_auto(image, kernel, border_type).clamp(0.0, 1.0)
 
 
@@ -270,7 +246,7 @@ def defocus_blur(
     """Return ``image`` blurred by an out-of-focus disk of ``radius_px`` (ImageNet-C's defocus blur).
 
     On a CPU batch without autograd: OpenCV's direct filter for kernels up to 11×11, else the disk's rows as
-    running sums plus the separable edge smoothing (:mod:`fcndepth.augment.planes`); otherwise the FFT.
+    running sums plus the separable edge smoothing (:mod:`fcndepth.augment._cpu.blur`); otherwise the FFT.
 
     Args:
         image: (B, 3, H, W) float image in [0, 1].
@@ -280,17 +256,22 @@ def defocus_blur(
 
     Returns:
         (B, 3, H, W) blurred image.
+
+    Raises:
+        ShapeError: on a non-float, out-of-range or wrongly shaped image.
+        ConfigError: on a negative radius or alias sigma, or an unknown border type.
     """
-    fast = _check_input(image)
-    if check_range(radius_px, "radius_px", 0.0) == 0 and check_range(alias_sigma_px, "alias_sigma_px", 0.0) == 0:
-        return _unchanged(image, fast)
+    check_layout(image, "image")
     check_border_type(border_type)
-    kernel = disk_kernel(radius_px, alias_sigma_px, image.dtype, image.device)
-    if fast:
-        if max(kernel.shape) <= PLANE_TILE:
-            return correlate_planes(image, kernel, border_type, clamp_unit=True, check_name="image")
-        smooth = gaussian_kernel1d(check_range(alias_sigma_px, "alias_sigma_px", 0.0))
-        return disk_blur_planes(image, float(radius_px), smooth, border_type, check_name="image")
+    radius = check_range(radius_px, "radius_px", 0.0)
+    alias = check_range(alias_sigma_px, "alias_sigma_px", 0.0)
+    if radius == 0 and alias == 0:
+        check_image(image, "image")
+        return image.clone()
+    kernel = disk_kernel(radius, alias, image.dtype, image.device)
+    if _cpu_eligible(image):
+        return _cpu.defocus_blur(image, kernel, radius, gaussian_kernel1d(alias), border_type)
+    check_image(image, "image")
     return fft_filter2d(image, kernel, border_type).clamp(0.0, 1.0)
 
 

@@ -3,10 +3,11 @@
 A separable filter is applied one axis at a time as products with banded matrices, one tile of outputs at a
 time: a tile of ``c`` outputs is a window of about ``c + 2r`` inputs (a strided view of the image, no copy) times
 a ``(c + 2r, c)`` matrix into which the border rule is folded, so nothing is padded and the products run near the
-machine's matrix-multiply peak (a depthwise convolution on CPU runs far below it: kornia's ``filter2d`` is several
-times slower than Pillow at radius 10 on two cores). With outputs at every pixel this is the exact discrete
-correlation up to float rounding; the matrices can also produce outputs at any (fractional) positions, which the
-reduced-resolution Gaussian blur uses. Non-separable kernels with many taps go through the FFT.
+machine's matrix-multiply peak (a depthwise convolution on CPU runs far below it; docs/performance.md). With
+outputs at every pixel this is the exact discrete correlation up to float rounding; the matrices can also produce
+outputs at any (fractional) positions, which the reduced-resolution Gaussian blur uses; :func:`box_shrink_matrix`
+gives Pillow's box-filter shrink, which pixelation applies the same way. Non-separable kernels with many taps go
+through the FFT.
 """
 
 from __future__ import annotations
@@ -107,6 +108,16 @@ def banded_tiles(matrix: torch.Tensor, tile: int) -> list[AxisTile]:
         lo, hi = int(used.min()), int(used.max()) + 1
         tiles.append((block[lo:hi].contiguous(), lo, hi, start, start + block.shape[1]))
     return tiles
+
+
+def box_shrink_matrix(n_in: int, n_out: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """Return the (n_out, n_in) matrix of a box-filter shrink: each output averages the inputs whose centres fall
+    in its footprint ``((i + 0.5) s - s/2, (i + 0.5) s + s/2]``, ``s = n_in / n_out`` (Pillow's ``BOX`` weights)."""
+    s = n_in / n_out
+    centre = (torch.arange(n_out, dtype=torch.float64) + 0.5) * s
+    offset = (torch.arange(n_in, dtype=torch.float64) + 0.5)[None, :] - centre[:, None]
+    weights = ((offset > -s / 2) & (offset <= s / 2)).to(torch.float64)
+    return (weights / weights.sum(1, keepdim=True)).to(dtype=dtype, device=device)
 
 
 def kernel_weight(kernel: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:

@@ -8,7 +8,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from fcndepth.augment.fused import use_fused
+from fcndepth.augment._cpu import noise as _cpu
+from fcndepth.augment._cpu.fused import eligible as _cpu_eligible
 from fcndepth.augment.params import check_range, per_sample, poisson, randn
 from fcndepth.augment.photometric import darken
 from fcndepth.checks import check_image
@@ -41,9 +42,8 @@ def shot_noise(
     """
     check_image(image, "image")
     lam = per_sample(photons, image.shape[0], image, "photons", 1e-6)
-    if use_fused(image, photons):
-        # The same draws and arithmetic (bit for bit), the division and clip in place on the draws.
-        return poisson(image.detach() * lam, generator).div_(lam).clamp_(0.0, 1.0)
+    if _cpu_eligible(image, photons):
+        return _cpu.shot_noise(image, lam, generator)
     return (poisson(image * lam, generator) / lam).clamp(0.0, 1.0)
 
 
@@ -72,10 +72,8 @@ def low_light(
     b = image.shape[0]
     lam = per_sample(photons, b, image, "photons", 1e-6)
     sd = per_sample(read_noise, b, image, "read_noise", 0.0, 1.0)
-    if use_fused(dark, photons, read_noise):
-        # The same draws in the same order and the same arithmetic (bit for bit), each step in place.
-        noisy = poisson(dark.mul_(lam), generator).div_(lam)
-        return noisy.add_(randn(tuple(image.shape), image, generator).mul_(sd)).clamp_(0.0, 1.0)
+    if _cpu_eligible(dark, photons, read_noise):
+        return _cpu.low_light(dark, lam, sd, generator)
     noisy = poisson(dark * lam, generator) / lam + sd * randn(tuple(image.shape), image, generator)
     return noisy.clamp(0.0, 1.0)
 

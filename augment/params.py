@@ -1,4 +1,4 @@
-"""Checks and coercion of corruption parameters (config values, floats or per-sample tensors)."""
+"""Checks of corruption inputs, coercion of their parameters (config values, floats or per-sample tensors), draws."""
 
 from __future__ import annotations
 
@@ -6,8 +6,23 @@ import math
 
 import torch
 
-from fcndepth.device import thread_map
-from fcndepth.errors import ConfigError
+from fcndepth.augment._cpu import poisson as _cpu
+from fcndepth.checks import check_shape
+from fcndepth.errors import ConfigError, ShapeError
+
+
+def check_layout(x: torch.Tensor, name: str = "image") -> None:
+    """Raise ``check_image``'s errors for the shape (B, 3, H, W) and the dtype of ``x``, not for its values.
+
+    The public ops check this at the top; the [0, 1] range is checked by the path that runs (a CPU engine in its
+    own pass over the data, the plain path with ``check_image``).
+
+    Raises:
+        ShapeError: if ``x`` is not a (B, 3, H, W) tensor of a float dtype.
+    """
+    check_shape(x, ["B", 3, "H", "W"], name)
+    if not x.is_floating_point():
+        raise ShapeError(f"{name}: expected a float image in [0, 1], got dtype {x.dtype}")
 
 
 def check_range(
@@ -87,31 +102,15 @@ def randn(shape: tuple[int, ...], like: torch.Tensor, generator: torch.Generator
     return torch.randn(shape, generator=generator, device=dev, dtype=like.dtype).to(like.device)
 
 
-#: Values per independently seeded chunk of :func:`poisson` draws on the CPU.
-POISSON_CHUNK = 1 << 17
-
-
 def poisson(rate: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
     """Return Poisson draws with mean ``rate`` from ``generator`` (drawn on its device, returned on ``rate``'s).
 
-    On the CPU, ``torch.poisson`` draws one value at a time on one thread (about 50 ns each: 250 ms for four
-    375x1242 frames). There the flattened rates are cut into chunks of :data:`POISSON_CHUNK` values, each drawn
-    from its own generator seeded by a draw from ``generator``, and the chunks run in the shared thread pool
-    (:func:`fcndepth.device.thread_map`; 140 ms for the same frames on 2 cores). The chunks and their seeds do not
-    depend on the number of threads, so a seed gives the same draws everywhere.
+    On the CPU, more than :data:`fcndepth.augment._cpu.poisson.POISSON_CHUNK` rates are drawn in independently
+    seeded chunks in the shared thread pool (:mod:`fcndepth.augment._cpu.poisson`); the same seed gives the same
+    draws for any thread count.
     """
     dev = _gen_device(generator, rate)
     lam = rate.detach().to(dev)
-    if dev.type != "cpu" or lam.numel() <= POISSON_CHUNK:
-        return torch.poisson(lam, generator=generator).to(device=rate.device, dtype=rate.dtype)
-    flat = lam.contiguous().view(-1)
-    out = torch.empty_like(flat)
-    n_chunks = -(-flat.numel() // POISSON_CHUNK)
-    seeds = torch.randint(0, 2**62, (n_chunks,), generator=generator).tolist()
-
-    def draw(i: int) -> None:
-        part = slice(i * POISSON_CHUNK, (i + 1) * POISSON_CHUNK)
-        out[part] = torch.poisson(flat[part], generator=torch.Generator().manual_seed(seeds[i]))
-
-    thread_map(draw, n_chunks)
-    return out.view(lam.shape).to(device=rate.device, dtype=rate.dtype)
+    if _cpu.eligible(lam):
+        return _cpu.poisson(lam, generator).to(device=rate.device, dtype=rate.dtype)
+    return torch.poisson(lam, generator=generator).to(device=rate.device, dtype=rate.dtype)

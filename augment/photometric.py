@@ -1,7 +1,8 @@
 """Photometric corruptions: the paper's darkening, brightness (ImageNet-C, HSV value shift), contrast, gamma.
 
 Every parameter is a float or a (B,) tensor (one value per image); outputs are clamped to [0, 1]. Without a
-gradient to record on the CPU, darkening and gamma run in place in one output buffer (:mod:`fcndepth.augment.fused`).
+gradient to record on the CPU, darkening, gamma and contrast run in place in one output buffer
+(:mod:`fcndepth.augment._cpu.photometric`).
 """
 
 from __future__ import annotations
@@ -10,8 +11,9 @@ import torch
 from kornia.enhance import adjust_gamma
 from torch import nn
 
-from fcndepth.augment.fused import map_checked, power_into, use_fused
-from fcndepth.augment.params import check_range, per_sample
+from fcndepth.augment._cpu import photometric as _cpu
+from fcndepth.augment._cpu.fused import eligible as _cpu_eligible
+from fcndepth.augment.params import check_layout, check_range, per_sample
 from fcndepth.checks import check_image
 
 
@@ -20,8 +22,8 @@ def darken(image: torch.Tensor, gain: float | torch.Tensor, gamma: float | torch
 
     MATLAB's ``imadjust(I, [0 1], [0 gain], gamma)`` maps ``[0, 1]`` to ``[0, gain]`` through ``in ** gamma``;
     "max contrast 0.4" in the paper is that upper output limit. Computed by kornia's ``adjust_gamma`` where a
-    gradient is recorded or off the CPU; otherwise in place in one fresh buffer (:mod:`fcndepth.augment.fused`),
-    within 2e-7 of it.
+    gradient is recorded or off the CPU; otherwise in place in one fresh buffer
+    (:mod:`fcndepth.augment._cpu.photometric`), within 2e-7 of it.
 
     Args:
         image: (B, 3, H, W) float image in [0, 1].
@@ -31,19 +33,21 @@ def darken(image: torch.Tensor, gain: float | torch.Tensor, gamma: float | torch
     Returns:
         (B, 3, H, W) darkened image.
 
+    Raises:
+        ShapeError: on a non-float, out-of-range or wrongly shaped image.
+        ConfigError: on a gain outside [0, 1] or a gamma below 1e-6.
+
     Example:
         >>> darken(torch.full((1, 3, 2, 2), 0.25), 0.4, 1.5)[0, 0, 0, 0].item()
         0.05000000074505806
     """
-    if use_fused(image, gain, gamma):
-        b = image.shape[0]
-        g = per_sample(gain, b, image, "gain", 0.0, 1.0)
-        e = per_sample(gamma, b, image, "gamma", 1e-6)
-        return _fused_power(image, e.view(b).tolist(), g.view(b).tolist())
-    check_image(image, "image")
+    check_layout(image, "image")
     b = image.shape[0]
     g = per_sample(gain, b, image, "gain", 0.0, 1.0)
     e = per_sample(gamma, b, image, "gamma", 1e-6)
+    if _cpu_eligible(image, gain, gamma):
+        return _cpu.darken(image, g, e)
+    check_image(image, "image")
     return adjust_gamma(image, e.view(b), g.view(b))
 
 
@@ -51,26 +55,18 @@ def gamma_correct(image: torch.Tensor, gamma: float | torch.Tensor) -> torch.Ten
     """Return ``image ** gamma`` (kornia's ``adjust_gamma``); gamma > 1 darkens mid-tones, < 1 brightens them.
 
     As :func:`darken`, computed in place where no gradient is recorded on the CPU.
+
+    Raises:
+        ShapeError: on a non-float, out-of-range or wrongly shaped image.
+        ConfigError: on a gamma below 1e-6.
     """
-    if use_fused(image, gamma):
-        b = image.shape[0]
-        return _fused_power(image, per_sample(gamma, b, image, "gamma", 1e-6).view(b).tolist(), None)
-    check_image(image, "image")
+    check_layout(image, "image")
     b = image.shape[0]
     e = per_sample(gamma, b, image, "gamma", 1e-6)
+    if _cpu_eligible(image, gamma):
+        return _cpu.gamma_correct(image, e)
+    check_image(image, "image")
     return adjust_gamma(image, e.view(b))
-
-
-def _fused_power(image: torch.Tensor, gamma: list[float], gain: list[float] | None) -> torch.Tensor:
-    # kornia's clip(gain * in ** gamma), image by image into one fresh buffer, every step in place; the range
-    # check rides on the same visit (fcndepth.augment.fused.map_checked).
-    def step(x: torch.Tensor, out: torch.Tensor, i: int, peak: torch.Tensor) -> None:
-        power_into(x, gamma[i], out)
-        if gain is not None:
-            out.mul_(gain[i])
-        out.clamp_(0.0, 1.0)
-
-    return map_checked(image, step)
 
 
 def brightness(image: torch.Tensor, delta: float | torch.Tensor) -> torch.Tensor:
@@ -99,18 +95,16 @@ def contrast(image: torch.Tensor, factor: float | torch.Tensor) -> torch.Tensor:
     Args:
         image: (B, 3, H, W) float image in [0, 1].
         factor: contrast factor >= 0 (1 = identity, 0 = flat mean image), float or (B,).
+
+    Raises:
+        ShapeError: on a non-float, out-of-range or wrongly shaped image.
+        ConfigError: on a negative factor.
     """
-    if use_fused(image, factor):
-        # The same steps image by image, in place in one fresh buffer (bit for bit; fcndepth.augment.fused).
-        f = per_sample(factor, image.shape[0], image, "factor", 0.0)
-
-        def step(x: torch.Tensor, out: torch.Tensor, i: int, peak: torch.Tensor) -> None:
-            mean = x.mean(dim=(-2, -1), keepdim=True)
-            torch.sub(x, mean, out=out).mul_(f[i]).add_(mean).clamp_(0.0, 1.0)
-
-        return map_checked(image, step)
-    check_image(image, "image")
+    check_layout(image, "image")
     f = per_sample(factor, image.shape[0], image, "factor", 0.0)
+    if _cpu_eligible(image, factor):
+        return _cpu.contrast(image, f)
+    check_image(image, "image")
     mean = image.mean(dim=(-2, -1), keepdim=True)
     return ((image - mean) * f + mean).clamp(0.0, 1.0)
 

@@ -263,22 +263,35 @@ REFERENCES: dict[type, Builder] = {
 }
 
 
+# The references that read nothing but the frame (no depth, fog field or noise draw): what a per-image workflow
+# over a dataset's frames (task=bench_sweep's KITTI-C side) can apply.
+FRAME_ONLY: frozenset[type] = frozenset({corruptions.PairGaussianBlur, corruptions.PairDarken, corruptions.PairGamma,
+                                         corruptions.PairContrast})
+
+
 def reference_for(
-    corruption: PairCorruption, depth_m: np.ndarray, field: np.ndarray, seed: int = 0
+    corruption: PairCorruption, depth_m: np.ndarray | None = None, field: np.ndarray | None = None, seed: int = 0
 ) -> tuple[str, PerImage]:
     """Return ``(description, per-image function)`` of the CPU reference for ``corruption`` (:data:`REFERENCES`).
 
     Args:
         corruption: a pair corruption from the registry.
-        depth_m: (H, W) dense depth in metres for haze.
-        field: (H, W) fog field in [0, 1] (the reference does not time the fractal's generation).
-        seed: seed of the numpy generator for noise and rain.
+        depth_m: (H, W) dense depth in metres for haze; may be None for the :data:`FRAME_ONLY` classes.
+        field: (H, W) fog field in [0, 1] (the reference does not time the fractal's generation); may be None
+            for the :data:`FRAME_ONLY` classes.
+        seed: seed of the numpy generator for noise and rain, and of the motion-blur angle.
 
     Raises:
-        ConfigError: naming the corruption's class when it has no reference here.
+        ConfigError: naming the corruption's class when it has no reference here, or when its reference needs
+            the depth and fog field and they are not given.
     """
-    build = REFERENCES.get(type(corruption))
+    kind = type(corruption)
+    build = REFERENCES.get(kind)
     if build is None:
         known = ", ".join(sorted(k.__name__ for k in REFERENCES))
-        raise ConfigError(f"no per-image reference for {type(corruption).__name__} (references exist for {known})")
+        raise ConfigError(f"no per-image reference for {kind.__name__} (references exist for {known})")
+    if kind not in FRAME_ONLY and (depth_m is None or field is None):
+        only = ", ".join(sorted(k.__name__ for k in FRAME_ONLY))
+        raise ConfigError(f"the per-image reference for {kind.__name__} needs the frame's depth and fog field "
+                          f"(frame-only references: {only})")
     return build(corruption, Scene(depth_m, field, np.random.default_rng(seed), seed))

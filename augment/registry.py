@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import copy
 import functools
-from importlib.resources import files
 from typing import Any
 
 from hydra.utils import instantiate
@@ -18,18 +17,15 @@ from omegaconf.errors import OmegaConfBaseException
 
 from fcndepth.augment.pair import PairCorruption
 from fcndepth.errors import ConfigError
+from fcndepth.options import load, options
 
 N_SEVERITIES = 5
 _META_KEYS = ("severities", "severity_source")
 
 
-def _folder():
-    return files("fcndepth.conf") / "corruption"
-
-
 def known_corruptions() -> list[str]:
     """Return the corruption names, one per yaml in the installed ``conf/corruption`` folder (presets included)."""
-    return sorted(p.name[: -len(".yaml")] for p in _folder().iterdir() if p.name.endswith(".yaml"))
+    return options("corruption")
 
 
 def corruption_spec(name: str) -> dict[str, Any]:
@@ -47,7 +43,7 @@ def corruption_spec(name: str) -> dict[str, Any]:
 @functools.cache
 def _load_spec(name: str) -> dict[str, Any]:
     # Cached: the training augmentation builds ops from the registry on every batch.
-    spec = OmegaConf.to_container(OmegaConf.load(str(_folder() / f"{name}.yaml")), resolve=True)
+    spec = OmegaConf.to_container(load("corruption", name), resolve=True)
     if not isinstance(spec, dict) or "_target_" not in spec:
         raise ConfigError(f"conf/corruption/{name}.yaml: expected a mapping with _target_")
     return spec

@@ -10,18 +10,16 @@ from __future__ import annotations
 import functools
 import math
 
-import cv2
-import numpy as np
 import torch
 import torch.nn.functional as F
 from kornia.augmentation import RandomRain, RandomSnow
 from kornia.contrib import diamond_square
 from torch import nn
 
-from fcndepth.augment.fused import is_channels_last, map_checked, use_fused
-from fcndepth.augment.params import check_range, per_sample
+from fcndepth.augment._cpu import weather as _cpu
+from fcndepth.augment._cpu.fused import eligible as _cpu_eligible
+from fcndepth.augment.params import check_layout, check_range, per_sample
 from fcndepth.checks import check_image, check_shape
-from fcndepth.device import thread_map
 from fcndepth.errors import ShapeError
 
 # The fog field is grown at 1/FIELD_REDUCTION of the image size (see plasma_field).
@@ -73,7 +71,7 @@ def haze(
     Raises:
         ShapeError: on a bad image, a missing, mis-shaped or sparse depth map.
     """
-    check_shape(image, ["B", 3, "H", "W"], "image")
+    check_layout(image, "image")
     return _blend_haze(image, transmission(depth, beta_per_m, image, min_valid_fraction), airlight)
 
 
@@ -95,35 +93,30 @@ def transmission(
         raise ShapeError("depth: haze needs a dense depth map (B, 1, H, W) in metres, got None")
     valid = check_dense_depth(depth, image, min_valid_fraction)
     beta = per_sample(beta_per_m, image.shape[0], image, "beta_per_m", 0.0)
-    if use_fused(depth, beta_per_m):
-        # The same product and exponential as below (bit for bit), in place in one buffer.
-        t = torch.mul(depth.detach().to(image.dtype), -beta).exp_()
-        return t.masked_fill_(~valid, 0.0)
+    if _cpu_eligible(depth, beta_per_m):
+        return _cpu.transmission(depth, beta, valid, image.dtype)
     d = torch.where(valid, depth, torch.ones_like(depth)).to(image.dtype)
     return torch.where(valid, torch.exp(-beta * d), torch.zeros_like(d))
 
 
 def apply_haze(image: torch.Tensor, transmission_map: torch.Tensor, airlight: float | torch.Tensor) -> torch.Tensor:
-    """Return ``image * t + airlight * (1 - t)`` for a (B, 1, H, W) transmission ``t`` (:func:`transmission`)."""
-    check_shape(image, ["B", 3, "H", "W"], "image")
+    """Return ``image * t + airlight * (1 - t)`` for a (B, 1, H, W) transmission ``t`` (:func:`transmission`).
+
+    Raises:
+        ShapeError: on a bad image or a transmission map of another size.
+    """
+    check_layout(image, "image")
     check_shape(transmission_map, [image.shape[0], 1, image.shape[-2], image.shape[-1]], "transmission_map")
     return _blend_haze(image, transmission_map, airlight)
 
 
 def _blend_haze(image: torch.Tensor, t: torch.Tensor, airlight: float | torch.Tensor) -> torch.Tensor:
-    # The image's range is checked here (on the fast path together with the blend).
+    # The image's range is checked here (on the CPU engine together with the blend).
     a = per_sample(airlight, image.shape[0], image, "airlight", 0.0, 1.0)
-    if not use_fused(image, t, airlight):
-        check_image(image, "image")
-        return image * t + a * (1.0 - t)
-    # The same products and sum (bit for bit), image by image into one fresh buffer; written channels-first,
-    # which is faster than broadcasting t over the 3 interleaved channels of a channels-last batch.
-    scattered = torch.rsub(t, 1.0).mul_(a)
-
-    def step(x: torch.Tensor, out: torch.Tensor, i: int, peak: torch.Tensor) -> None:
-        torch.mul(x, t[i], out=out).add_(scattered[i])
-
-    return map_checked(image, step, layout="channels_first")
+    if _cpu_eligible(image, t, airlight):
+        return _cpu.blend_haze(image, t, a)
+    check_image(image, "image")
+    return image * t + a * (1.0 - t)
 
 
 def plasma_field(
@@ -132,14 +125,13 @@ def plasma_field(
     """Return (B, 1, H, W) plasma fractals in [0, 1] (kornia's ``diamond_square``, draws from ``generator``).
 
     The fractal is grown at a quarter of the size and enlarged bilinearly: its finest octaves carry
-    ``roughness ** k`` of the weight, and growing it at full size cost over a second per batch of four
-    375x1242 frames on two CPU cores.
+    ``roughness ** k`` of the weight, and growing it at full size is far slower (docs/performance.md).
     """
     dev = generator.device if generator is not None else like.device
     draw = functools.partial(torch.rand, generator=generator)
     small = (max(2, -(-height // FIELD_REDUCTION)), max(2, -(-width // FIELD_REDUCTION)))
     # kornia grows the fractal with single-channel 3x3 convolutions, for which oneDNN's set-up dominates on the
-    # CPU: torch's own convolution is 3-4 times as fast there and gives the same field to 3e-7 (tested).
+    # CPU: torch's own convolution is faster there (docs/performance.md) and gives the same field to 3e-7 (tested).
     # (torch.backends.mkldnn.flags would also reset the TF32 setting, which warns on every call.)
     onednn = torch.backends.mkldnn.enabled
     torch.backends.mkldnn.enabled = False
@@ -162,25 +154,19 @@ def fog(image: torch.Tensor, field: torch.Tensor, strength: float | torch.Tensor
         image: (B, 3, H, W) float image in [0, 1].
         field: (B, 1, H, W) fog density in [0, 1], e.g. :func:`plasma_field`.
         strength: fog strength >= 0 (ImageNet-C's first parameter), float or (B,).
+
+    Raises:
+        ShapeError: on a bad image or a field of another size.
+        ConfigError: on a negative strength.
     """
-    if not use_fused(image, field, strength):
-        check_image(image, "image")
-        check_shape(field, [image.shape[0], 1, image.shape[-2], image.shape[-1]], "field")
-        s = per_sample(strength, image.shape[0], image, "strength", 0.0)
-        peak = image.amax(dim=(1, 2, 3), keepdim=True)
-        return ((image + s * field) * peak / (peak + s).clamp_min(1e-12)).clamp(0.0, 1.0)
-    # x * scale + field * (strength * scale), image by image into one fresh buffer (within 3 ulp of the above),
-    # each image's range check giving its peak.
-    check_shape(image, ["B", 3, "H", "W"], "image")
+    check_layout(image, "image")
     check_shape(field, [image.shape[0], 1, image.shape[-2], image.shape[-1]], "field")
     s = per_sample(strength, image.shape[0], image, "strength", 0.0)
-    density = field.detach()
-
-    def step(x: torch.Tensor, out: torch.Tensor, i: int, peak: torch.Tensor) -> None:
-        scale = peak / (peak + s[i]).clamp_min(1e-12)
-        torch.addcmul(density[i] * (s[i] * scale), x, scale, out=out).clamp_(0.0, 1.0)
-
-    return map_checked(image, step, layout="channels_first")
+    if _cpu_eligible(image, field, strength):
+        return _cpu.fog(image, field, s)
+    check_image(image, "image")
+    peak = image.amax(dim=(1, 2, 3), keepdim=True)
+    return ((image + s * field) * peak / (peak + s).clamp_min(1e-12)).clamp(0.0, 1.0)
 
 
 def rain(
@@ -193,7 +179,7 @@ def rain(
     """Return ``image`` with rain streaks drawn by kornia's ``RandomRain`` at positions from ``generator``.
 
     Where no gradient is recorded on the CPU, kornia's streak pixels for the same draws are written straight into
-    a copy of the image (:func:`_draw_rain`; equal to kornia's output, tested).
+    a copy of the image (:func:`fcndepth.augment._cpu.weather.rain`; equal to kornia's output, tested).
 
     Args:
         image: (B, 3, H, W) float image in [0, 1].
@@ -201,115 +187,57 @@ def rain(
         drop_height_px: streak length down the rows, 1 <= h < H.
         drop_width_px: streak slant across the columns, |w| < W (negative slants the other way).
         generator: source of the streak positions (independent per image).
+
+    Raises:
+        ShapeError: on a non-float, out-of-range or wrongly shaped image.
+        ConfigError: on a negative drop count or a streak that does not fit the image.
     """
-    fast = use_fused(image)
-    if fast:  # the range is checked on the copy (_draw_rain)
-        check_shape(image, ["B", 3, "H", "W"], "image")
-    else:
-        check_image(image, "image")
+    check_layout(image, "image")
     b, _, h, w = image.shape
     n = int(check_range(number_of_drops, "number_of_drops", 0.0))
     dh = int(check_range(drop_height_px, "drop_height_px", 1.0, h - 1))
     dw = int(check_range(drop_width_px, "drop_width_px", -(w - 1), w - 1))
     dev = generator.device if generator is not None else image.device
+    coordinates = torch.rand(b, n, 2, generator=generator, device=dev).to(image.device)
+    if _cpu_eligible(image):
+        return _cpu.rain(image, coordinates, dh, dw)
+    check_image(image, "image")
     params = {
         "number_of_drops_factor": torch.full((b,), n, dtype=torch.long),
-        "coordinates_factor": torch.rand(b, n, 2, generator=generator, device=dev).to(image.device),
+        "coordinates_factor": coordinates,
         "drop_height_factor": torch.full((b,), dh, dtype=torch.long),
         "drop_width_factor": torch.full((b,), dw, dtype=torch.long),
     }
-    if fast:
-        return _draw_rain(image, params["coordinates_factor"], dh, dw)
     return RandomRain(p=1.0).apply_transform(image, params, {}).clamp(0.0, 1.0)
-
-
-def _draw_rain(image: torch.Tensor, coordinates: torch.Tensor, drop_height_px: int, drop_width_px: int) -> torch.Tensor:
-    """Return kornia's ``RandomRain`` output (bit for bit, tested) for one streak shape shared by the batch.
-
-    kornia rasterises every streak into a per-pixel hit count, then selects ``200 / 255`` where it is positive:
-    three image-sized passes and a count buffer. Here the same pixels, from the same start coordinates, line
-    steps and rounding, are written into one copy of the image (made image by image with the range check).
-    """
-    b, _, h, w = image.shape
-    size = max(drop_height_px, abs(drop_width_px))
-    last_dy = drop_height_px - 1
-    last_dx = drop_width_px - 1 if drop_width_px > 0 else (drop_width_px + 1 if drop_width_px < 0 else 0)
-    dy = torch.linspace(0, last_dy, steps=size, dtype=torch.long)
-    dx = torch.linspace(0, last_dx, steps=size, dtype=torch.long)
-    # Start positions as kornia computes them: float32 draw times the admissible range, truncated, kept inside.
-    rows_c = torch.tensor(h - last_dy, dtype=torch.long)
-    cols_c = torch.tensor(w - abs(last_dx), dtype=torch.long)
-    start_rows = torch.minimum((coordinates[..., 0] * rows_c).long(), rows_c - 1)
-    start_cols = torch.minimum((coordinates[..., 1] * cols_c).long(), cols_c - 1) + max(-last_dx, 0)
-    channels_last = is_channels_last(image)
-    if not channels_last:
-        image = image.contiguous()
-    # One copy, each image checked while it is in cache.
-    out = map_checked(image, lambda x, copy, i, peak: copy.copy_(x))
-    pixel = ((start_rows.unsqueeze(2) + dy) * w + start_cols.unsqueeze(2) + dx).reshape(b, -1)  # (B, drops * steps)
-    if channels_last:  # one row of 3 channel values per pixel
-        rows = (pixel + (torch.arange(b) * (h * w)).view(b, 1)).flatten()
-        out.permute(0, 2, 3, 1).view(b * h * w, 3).index_fill_(0, rows, 200 / 255)
-    else:
-        for i in range(b):
-            out[i].view(3, h * w).index_fill_(1, pixel[i], 200 / 255)
-    return out
 
 
 def snow(image: torch.Tensor, snow_coefficient: float | torch.Tensor, brightness: float | torch.Tensor) -> torch.Tensor:
     """Return kornia's snow: pixels of HLS lightness below ``snow_coefficient`` get it scaled by ``brightness``.
 
     Where a gradient is recorded or off the CPU this is kornia's ``RandomSnow`` itself. Otherwise the same map
-    goes through OpenCV's HLS conversions image by image (:func:`_snow_opencv`): the same lightness
-    ``(max + min) / 2``, threshold and scaling ``min(b L, 1)`` at fixed hue and saturation, within 2e-6 of
-    kornia's output (tested); kornia's HLS round trip of the other pixels is likewise the identity to rounding.
+    goes through OpenCV's HLS conversions image by image (:func:`fcndepth.augment._cpu.weather.snow`): the same
+    lightness ``(max + min) / 2``, threshold and scaling ``min(b L, 1)`` at fixed hue and saturation, within 2e-6
+    of kornia's output (tested); kornia's HLS round trip of the other pixels is likewise the identity to rounding.
 
     Args:
         image: (B, 3, H, W) float image in [0, 1].
         snow_coefficient: lightness threshold in [0, 1], float or (B,).
         brightness: lightness factor >= 1, float or (B,).
+
+    Raises:
+        ShapeError: on a non-float, out-of-range or wrongly shaped image.
+        ConfigError: on a threshold outside [0, 1] or a factor below 1.
     """
-    fast = use_fused(image, snow_coefficient, brightness) and image.dtype == torch.float32
-    if fast:  # the range is checked image by image in _snow_opencv
-        check_shape(image, ["B", 3, "H", "W"], "image")
-    else:
-        check_image(image, "image")
+    check_layout(image, "image")
     b = image.shape[0]
     params = {
         "snow_coefficient": per_sample(snow_coefficient, b, image, "snow_coefficient", 0.0, 1.0).view(b),
         "brightness": per_sample(brightness, b, image, "brightness", 1.0).view(b),
     }
-    if fast:
-        return _snow_opencv(image, params["snow_coefficient"].tolist(), params["brightness"].tolist())
+    if _cpu.snow_eligible(image, snow_coefficient, brightness):
+        return _cpu.snow(image, params["snow_coefficient"], params["brightness"])
+    check_image(image, "image")
     return RandomSnow(p=1.0).apply_transform(image, params, {})
-
-
-def _snow_opencv(image: torch.Tensor, coefficient: list[float], brightness: list[float]) -> torch.Tensor:
-    # One image at a time in OpenCV (its working set stays in cache, and it releases the GIL for the pool); the
-    # result is channels-last, the layout OpenCV writes.
-    b, _, h, w = image.shape
-    x = image.detach()
-    hwc = x.permute(0, 2, 3, 1)
-    src = hwc.numpy() if hwc.is_contiguous() else None
-    planes = None if src is not None else x.contiguous().numpy()
-    out = torch.empty((b, h, w, 3), dtype=torch.float32)
-    dst = out.numpy()
-
-    in_range = [True] * b
-
-    def one(i: int) -> None:
-        rgb = src[i] if src is not None else cv2.merge([planes[i, c] for c in range(3)])
-        in_range[i] = bool(rgb.min() >= 0.0 and rgb.max() <= 1.0)  # NaN fails
-        hls = cv2.cvtColor(rgb, cv2.COLOR_RGB2HLS)
-        light = hls[..., 1]
-        scaled = np.minimum(np.multiply(light, np.float32(brightness[i])), np.float32(1.0))
-        np.copyto(light, scaled, where=light < np.float32(coefficient[i]))
-        np.clip(cv2.cvtColor(hls, cv2.COLOR_HLS2RGB, dst=dst[i]), 0.0, 1.0, out=dst[i])
-
-    thread_map(one, b)
-    if not all(in_range):
-        check_image(image, "image")  # raises with the range of the whole batch
-    return out.permute(0, 3, 1, 2)
 
 
 class Haze(nn.Module):

@@ -22,10 +22,15 @@ defaults:
 seed: 0
 # auto | cpu | cuda | cuda:N
 device: auto
-# Keep freed CPU memory in the process (glibc mallopt) so large temporary tensors reuse pages instead of
-# page-faulting fresh ones: 2-4x faster corruption and sweep passes on CPU; peak memory is kept until exit.
-# See fcndepth.device.keep_freed_memory. false leaves the C library's defaults.
-malloc_keep_freed: true
+# Process-wide settings the entry point (python -m fcndepth) applies before the task (fcndepth/speed/runtime.py).
+runtime:
+  # Keep freed CPU memory in the process (glibc mallopt) so large temporary tensors reuse pages instead of
+  # page-faulting fresh ones: 2-4x faster corruption and sweep passes on CPU; peak memory is kept until exit.
+  # false leaves the C library's defaults.
+  malloc_keep_freed: true
+# The option chosen in each config group ({model: fcn_flow_prior, ...}): the entry point copies Hydra's runtime
+# choices here, and checkpoints record them. Read with fcndepth.options.chosen(cfg, group).
+choices: {}
 # A checkpoint to evaluate / sweep / export / fine-tune from; null = the run's own or a cached default.
 ckpt: null
 # How flow is scaled for the network (fcndepth/flow/normalize.py); stored in checkpoints and exports.

@@ -22,9 +22,11 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.errors import CompactHydraException
 from hydra.types import RunMode
-from omegaconf import DictConfig
+from omegaconf import DictConfig, open_dict
 
 from fcndepth.errors import project_error
+from fcndepth.options import record_choices
+from fcndepth.speed.runtime import apply_runtime
 from fcndepth.tasks import run_task
 
 #: The exit status of a run stopped by a project error (bad input); Python's own 1 stays for bugs.
@@ -61,8 +63,12 @@ def torchrun_overrides(argv: list[str], env: dict[str, str]) -> list[str]:
 def main(cfg: DictConfig) -> float | None:
     """Run one job; return the task's objective (for Hydra sweepers) where it has one.
 
+    Before the task: Hydra's runtime choices are recorded in ``cfg.choices`` and the ``runtime`` node is applied.
     A project error ends the run with one ``error:`` line and status 2 (see the module docstring).
     """
+    with open_dict(cfg):
+        record_choices(cfg, HydraConfig.get().runtime.choices)
+    apply_runtime(cfg.get("runtime"))
     try:
         result = run_task(cfg) or {}
     except Exception as exc:

@@ -30,7 +30,6 @@ import os
 import zipfile
 from collections.abc import Mapping
 from functools import cache
-from importlib.resources import files
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -40,6 +39,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from fcndepth.errors import CheckpointError
 from fcndepth.io.atomic import atomic_path, write_failure_reason
+from fcndepth.options import load, options
 
 log = logging.getLogger(__name__)
 
@@ -217,10 +217,8 @@ def allowed_targets(group: str) -> Mapping[str, frozenset[str]]:
     argument where a project yaml has one (``backend`` of ``conf/flow/tvl1_cached.yaml``).
     """
     found: dict[str, set[str]] = {}
-    for entry in (files("fcndepth.conf") / group).iterdir():
-        if entry.name.endswith(".yaml"):
-            node = OmegaConf.create(entry.read_text(encoding="utf-8"))
-            _yaml_targets(OmegaConf.to_container(node, resolve=False), found)
+    for name in options(group):
+        _yaml_targets(OmegaConf.to_container(load(group, name), resolve=False), found)
     return MappingProxyType({target: frozenset(nested) for target, nested in found.items()})
 
 

@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import contextlib
-import functools
-import threading
-from collections.abc import Callable, Iterator
-from typing import Any
+from collections.abc import Iterator
 
 import torch
 
@@ -63,89 +60,3 @@ def autocast(device: torch.device, precision: str) -> Iterator[None]:
             yield
     else:
         yield
-
-
-@contextlib.contextmanager
-def torch_threads(n: int | None) -> Iterator[None]:
-    """Run the body with ``n`` torch intra-op threads (``None``: leave as is), restoring the count after.
-
-    Small tensors (one frame) gain little from a second thread, and two OpenMP threads spin-waiting on a
-    busy 2-core machine can be far slower than one; callers choose, and nothing leaks to later work.
-    """
-    before = torch.get_num_threads()
-    if n is not None:
-        torch.set_num_threads(int(n))
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
-
-
-# glibc's mallopt parameters (malloc.h).
-_M_TRIM_THRESHOLD = -1
-_M_MMAP_MAX = -4
-_HEAP_TRIM_BYTES = 1 << 30
-_malloc_tuned = False
-
-
-def keep_freed_memory() -> bool:
-    """Make glibc's malloc serve large CPU tensors from its heap and keep freed pages for reuse; return success.
-
-    By default glibc gives every allocation above its mmap threshold (at most 32 MiB) fresh pages from the
-    kernel and returns them on free, so each large temporary tensor pays a page fault per 4 KiB on first
-    touch: on the 2-core reference machine a fresh 45 MB tensor (8 frames at 375×1242) costs 32 ms of CPU
-    time to clone against 7 ms once its pages are reused. This sets ``M_MMAP_MAX = 0`` (no mmap chunks) and
-    ``M_TRIM_THRESHOLD = 1 GiB`` (freed memory stays in the process), the tuning PyTorch's CPU performance
-    guides reach with jemalloc or tcmalloc. The process keeps its peak memory until it exits. Returns False
-    (and changes nothing) where the C library is not glibc. Idempotent.
-    """
-    global _malloc_tuned
-    if _malloc_tuned:
-        return True
-    import ctypes
-    import ctypes.util
-    import platform
-
-    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
-        return False
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        ok = bool(libc.mallopt(_M_MMAP_MAX, 0)) and bool(libc.mallopt(_M_TRIM_THRESHOLD, _HEAP_TRIM_BYTES))
-    except (OSError, AttributeError):
-        return False
-    _malloc_tuned = ok
-    return ok
-
-
-_pools: dict[int, Any] = {}
-_in_pool = threading.local()
-
-
-def _pool_call(fn: Callable[[int], None], i: int) -> None:
-    _in_pool.active = True
-    try:
-        fn(i)
-    finally:
-        _in_pool.active = False
-
-
-def thread_map(fn: Callable[[int], None], count: int, workers: int | None = None) -> None:
-    """Call ``fn(i)`` for ``i`` in ``range(count)`` on a shared pool of ``workers`` threads; re-raise any error.
-
-    For per-image or per-plane work in libraries that release the GIL (OpenCV, libjpeg, numpy's large loops).
-    ``workers`` defaults to PyTorch's intra-op thread count, so a limit set with ``torch.set_num_threads``
-    (or :func:`torch_threads`) also bounds these threads; with one worker, or one item, the calls run inline.
-    So do calls made from inside an item on a pool (an op that threads its images calling one that threads its
-    chunks): waiting there on the same pool could deadlock it.
-    """
-    n = max(1, min(int(workers if workers is not None else torch.get_num_threads()), count))
-    if n == 1 or getattr(_in_pool, "active", False):
-        for i in range(count):
-            fn(i)
-        return
-    if n not in _pools:
-        from concurrent.futures import ThreadPoolExecutor
-
-        _pools[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix=f"fcndepth-{n}")
-    for _ in _pools[n].map(functools.partial(_pool_call, fn), range(count)):
-        pass

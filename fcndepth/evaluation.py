@@ -1,9 +1,10 @@
-"""The evaluation loop shared by ``task=evaluate``, training-time validation and the robustness sweeps.
+"""The evaluation loop shared by ``task=evaluate`` (and its real frames), training-time validation and the KITTI-C
+side of ``task=bench_sweep``; the setup before it is :func:`fcndepth.eval_setup.evaluation_context`.
 
-:func:`evaluate_model` iterates a loader once: moves the batch to the device, optionally corrupts both
-frames with one sampled parameter set (so flow is recomputed after corruption), predicts with
-:func:`fcndepth.inference.predict_depth` and updates a ``DepthEvaluator``. Reference baselines
-(``median_depth``, ``ground_plane``) are built from their own ``conf/model`` yaml by :func:`reference_models`
+:func:`evaluate_model` iterates a loader once: moves the batch to the device, predicts with
+:func:`fcndepth.inference.predict_depth` and updates a ``DepthEvaluator``. The robustness sweeps corrupt the frames
+in their own loop (:func:`fcndepth.eval.sweep.run_sweep`), whose clean condition gives this loop's numbers. Reference
+baselines (``median_depth``, ``ground_plane``) are built from their own ``conf/model`` yaml by :func:`reference_models`
 so that every results table can show them beside the model. :class:`ObstaclePass` scores the same predictions'
 obstacle measures (:mod:`fcndepth.eval.obstacles`) where the data has their truth.
 """
@@ -13,21 +14,21 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from importlib.resources import files
 from typing import Any
 
 import torch
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf, open_dict
+from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader, Dataset, Subset
 from tqdm.auto import tqdm
 
-from fcndepth.errors import ConfigError, DataError
+from fcndepth.errors import DataError
 from fcndepth.eval.obstacle_report import ObstacleEvaluator, ObstacleResults
 from fcndepth.eval.obstacles import ObstacleSettings
 from fcndepth.flow.normalize import FlowNormalization
 from fcndepth.inference import FlowBackend, predict_depth
 from fcndepth.obstacle_truth import ObstacleTruths, obstacle_truths
+from fcndepth.options import load
 
 log = logging.getLogger(__name__)
 
@@ -105,8 +106,6 @@ def evaluate_model(
     flow_norm: FlowNormalization,
     device: torch.device,
     precision: str = "fp32",
-    corruption: Callable[..., tuple[torch.Tensor, torch.Tensor]] | None = None,
-    generator: torch.Generator | None = None,
     on_batch: BatchHook | None = None,
     desc: str = "evaluate",
     progress: bool = True,
@@ -123,9 +122,6 @@ def evaluate_model(
         flow_norm: the model's flow normalisation.
         device: where to run.
         precision: ``fp32`` or ``bf16``.
-        corruption: ``c(image_t, image_prev, depth=..., generator=...) -> (image_t, image_prev)``, applied to
-            both frames before flow (robustness sweeps); None for clean frames.
-        generator: the seeded generator the corruption samples its parameters from.
         on_batch: called as ``on_batch(batch, pred, image_t, image_prev)`` after each batch (figures, losses).
         desc: the progress bar's label.
         progress: show a tqdm bar.
@@ -140,8 +136,6 @@ def evaluate_model(
             raise DataError(f"{desc}: batches need 'depth' and 'valid' ground truth; got keys {sorted(raw)}")
         batch = to_device(raw, device)
         image_t, image_prev = batch["image_t"], batch["image_prev"]
-        if corruption is not None:
-            image_t, image_prev = corruption(image_t, image_prev, depth=batch["depth"], generator=generator)
         pred = predict_depth(model, image_t, image_prev, flow_backend, flow_norm, batch=batch, precision=precision)
         evaluator.update(pred, batch["depth"], batch["valid"], list(batch["name"]))
         if on_batch is not None:
@@ -216,16 +210,7 @@ def model_config_by_name(cfg: DictConfig, name: str) -> DictConfig:
     Raises:
         ConfigError: if there is no such model yaml.
     """
-    path = files("fcndepth.conf") / "model" / f"{name}.yaml"
-    if not path.is_file():
-        known = sorted(p.name[:-5] for p in (files("fcndepth.conf") / "model").iterdir() if p.name.endswith(".yaml"))
-        raise ConfigError(f"model: no conf/model/{name}.yaml; known models: {', '.join(known)}")
-    node = OmegaConf.create(path.read_text(encoding="utf-8"))
-    node.pop("defaults", None)
-    full = cfg.copy()
-    with open_dict(full):
-        full.model = node
-    return OmegaConf.create(OmegaConf.to_container(full.model, resolve=True))
+    return load("model", name, cfg)
 
 
 def fit_subset(dataset: Dataset, max_frames: int | None) -> Dataset:

@@ -17,6 +17,7 @@ from fcndepth.device import autocast
 from fcndepth.errors import ConfigError
 from fcndepth.flow.normalize import FlowNormalization
 from fcndepth.models.inputs import assemble_input
+from fcndepth.speed.relu import swap_relu
 
 FlowBackend = Callable[..., torch.Tensor]
 
@@ -55,12 +56,23 @@ def batch_intrinsics(batch: Mapping[str, Any] | None, device: torch.device) -> t
     return batch["K"].to(device=device, dtype=torch.float32)
 
 
-def prepare_model(model: torch.nn.Module, device: torch.device, precision: str) -> torch.nn.Module:
-    """Return ``model`` on ``device`` in eval mode, in channels_last memory format when ``precision`` is bf16."""
-    model = model.to(device).eval()
+def apply_precision(model: torch.nn.Module, device: torch.device, precision: str) -> torch.nn.Module:
+    """Return ``model`` (on ``device``) laid out for ``precision``: for bf16 channels_last, and the CPU's bf16 ReLU.
+
+    The ReLU swap (:func:`fcndepth.speed.relu.swap_relu`) changes no weight and no state-dict key; it speeds up
+    bf16 passes that record no gradient (inference, validation) and leaves training passes to ``nn.ReLU``'s
+    code. The model is changed in place and returned, as ``model.to`` does.
+    """
     if precision == "bf16":
         model = model.to(memory_format=torch.channels_last)
+        if torch.device(device).type == "cpu":
+            model = swap_relu(model)
     return model
+
+
+def prepare_model(model: torch.nn.Module, device: torch.device, precision: str) -> torch.nn.Module:
+    """Return ``model`` on ``device`` in eval mode, laid out for ``precision`` (:func:`apply_precision`)."""
+    return apply_precision(model.to(device).eval(), device, precision)
 
 
 def predict_depth(

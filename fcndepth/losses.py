@@ -13,6 +13,11 @@ still attached to the graph, so a step (and a DistributedDataParallel all-reduce
   training choice, λ = 1 the fully scale-invariant error, λ = 0 the log MSE.
 - ``berhu``: the reverse Huber loss of Laina et al. (3DV 2016) on p − g in metres: |e| for |e| ≤ c,
   (e² + c²) / 2c above, with c = threshold_rel · max |e| over the batch's counted pixels (no gradient through c).
+- ``log_rmse_grad``: ``log_rmse`` plus ``grad_weight`` times the multi-scale gradient-matching term of Li and
+  Snavely (MegaDepth, CVPR 2018): with R = ln p − ln g, the mean of |R(x+1) − R(x)| and |R(y+1) − R(y)| over
+  neighbour pairs whose two pixels are counted, at ``scales`` scales (every 2^k-th pixel, k = 0 …), averaged over
+  the scales that have a pair. R's gradient is blind to each image's scale and sees only where depth edges lie
+  and how sharp they are, which the log RMSE leaves to the mean.
 """
 
 from __future__ import annotations
@@ -95,6 +100,33 @@ def berhu(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor, threshold_re
     e = (_f(pred)[mask] - _f(gt)[mask]).abs()
     c = (threshold_rel * e.detach().max()).clamp_min(1e-6)
     return torch.where(e <= c, e, (e * e + c * c) / (2 * c)).mean()
+
+
+def gradient_matching(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor, scales: int = 4) -> torch.Tensor:
+    """Return the multi-scale gradient-matching term of R = ln pred − ln gt over ``mask`` (module docstring).
+
+    At scale k the maps are taken at every 2^k-th pixel; each scale's term is the mean absolute difference of R
+    over horizontal and vertical neighbour pairs with both pixels in ``mask``, pooled over the batch. The result
+    is the mean over the scales that have a pair (0, still attached to the graph, when none has).
+    """
+    safe_pred = torch.where(mask, _f(pred), torch.ones_like(_f(pred)))
+    safe_gt = torch.where(mask, _f(gt), torch.ones_like(_f(gt)))
+    r = torch.log(safe_pred) - torch.log(safe_gt)
+    terms = []
+    for k in range(scales):
+        step = 2**k
+        rk, mk = r[..., ::step, ::step], mask[..., ::step, ::step]
+        pair_x = mk[..., :, 1:] & mk[..., :, :-1]
+        pair_y = mk[..., 1:, :] & mk[..., :-1, :]
+        n = pair_x.sum() + pair_y.sum()
+        if int(n) == 0:
+            continue
+        dx = (rk[..., :, 1:] - rk[..., :, :-1]).abs()[pair_x].sum()
+        dy = (rk[..., 1:, :] - rk[..., :-1, :]).abs()[pair_y].sum()
+        terms.append((dx + dy) / n)
+    if not terms:
+        return _empty(pred)
+    return torch.stack(terms).mean()
 
 
 class DepthLoss(nn.Module):
@@ -204,3 +236,36 @@ class BerHuLoss(DepthLoss):
     def extra_repr(self) -> str:
         """Return the settings shown by ``print(loss)``."""
         return f"threshold_rel={self.threshold_rel}, " + super().extra_repr()
+
+
+class LogRMSEGradLoss(DepthLoss):
+    """The log RMSE plus a weighted multi-scale gradient-matching term (see :func:`gradient_matching`).
+
+    Args:
+        grad_weight: weight of the gradient term, >= 0 (0 is the log RMSE alone).
+        scales: number of scales, >= 1 (every 2^k-th pixel, k = 0 … scales − 1).
+        min_depth_m: ground truth nearer than this is ignored.
+        max_depth_m: ground truth farther than this is ignored.
+
+    Raises:
+        ConfigError: if ``grad_weight`` is negative or ``scales`` is below 1.
+    """
+
+    name = "log_rmse_grad"
+
+    def __init__(self, grad_weight: float = 0.5, scales: int = 4, min_depth_m: float = 0.5,
+                 max_depth_m: float = 200.0) -> None:
+        super().__init__(min_depth_m, max_depth_m)
+        self.grad_weight = float(grad_weight)
+        self.scales = int(scales)
+        if not self.grad_weight >= 0.0:
+            raise ConfigError(f"loss log_rmse_grad.grad_weight: expected a value >= 0, got {grad_weight}")
+        if self.scales < 1 or self.scales != scales:
+            raise ConfigError(f"loss log_rmse_grad.scales: expected an integer >= 1, got {scales}")
+
+    def _loss(self, pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        return log_rmse(pred, gt, mask) + self.grad_weight * gradient_matching(pred, gt, mask, self.scales)
+
+    def extra_repr(self) -> str:
+        """Return the settings shown by ``print(loss)``."""
+        return f"grad_weight={self.grad_weight}, scales={self.scales}, " + super().extra_repr()

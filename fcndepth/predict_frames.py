@@ -14,14 +14,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
-from torch.utils.data import Dataset
 from tqdm.auto import tqdm
 
 from fcndepth.depth_outputs import colorize_depth, colour_bar, depth_summary, outline_window
 from fcndepth.eval.obstacles import ObstacleRegion, ObstacleSettings
+from fcndepth.eval_setup import EvalContext
 from fcndepth.evaluation import to_device
-from fcndepth.flow.normalize import FlowNormalization
 from fcndepth.inference import predict_depth
 from fcndepth.io.kitti_text import ObjectLabel
 from fcndepth.io.png import KITTI_DEPTH_MAX_M, write_depth_png, write_rgb
@@ -36,23 +34,14 @@ OBJECT_COLUMNS = ("index", "name", "label_index", "kind", "truth_source", "true_
 
 
 @dataclass
-class PredictContext:
-    """What the frame loop needs, built once by :func:`build_context`."""
+class PredictContext(EvalContext):
+    """What the frame loop needs, built once by :func:`fcndepth.tasks.predict.build_context`: the evaluation
+    context (its ``dataset`` the prediction items at the resolution the model runs at, its ``flow_backend`` the
+    checkpoint's or the config's) and the outputs' settings."""
 
-    name: str
-    ckpt: Path
-    meta: dict[str, Any]
-    model: torch.nn.Module
-    device: torch.device
-    precision: str
-    source: Any
-    split: str
-    dataset: Dataset
     data_hw: tuple[int, int]
     run_hw: tuple[int, int]
-    flow_backend: Any
     flow_text: str
-    flow_norm: FlowNormalization
     norm: Any
     cmap: str
     region: ObstacleRegion

@@ -7,9 +7,11 @@ from pathlib import Path
 
 import pytest
 import torch
-from hydra import compose, initialize_config_module
+from hydra import initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig, open_dict
+
+from tests.hydra_helpers import compose_run
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = PROJECT_ROOT.parent / "shared" / "data"
@@ -46,14 +48,14 @@ def compose_cfg(tmp_path: Path) -> Iterator[Callable[..., DictConfig]]:
     """Return ``f(overrides) -> cfg``: the real config composed through Hydra, with paths in ``tmp_path``.
 
     ``paths.output_dir``, ``paths.data_dir`` and ``paths.log_dir`` point into ``tmp_path`` unless the
-    overrides set them.
+    overrides set them; ``choices`` holds Hydra's runtime choices, as under ``python -m fcndepth``.
     """
     GlobalHydra.instance().clear()
     initialize_config_module(config_module="fcndepth.conf", version_base="1.3")
 
     def _compose(overrides: list[str] | None = None) -> DictConfig:
         overrides = list(overrides or [])
-        cfg = compose(config_name="config", overrides=overrides)
+        cfg = compose_run(overrides)
         with open_dict(cfg):
             keys = {o.split("=", 1)[0].lstrip("+") for o in overrides}
             if "paths.output_dir" not in keys:

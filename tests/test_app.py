@@ -148,10 +148,22 @@ def test_two_run_folders_started_in_the_same_second_differ(compose_cfg):
 
 @pytest.mark.parametrize(("group", "name"), [("model", "fcn_image"), ("model", "fcn_flow_small"), ("flow", "zero"),
                                              ("loss", "si_log")])
-def test_group_choice_without_hydra_runtime(compose_cfg, group, name):
-    from fcndepth.training.run import group_choice
+def test_chosen_option_is_hydras_runtime_choice(compose_cfg, group, name):
+    from fcndepth.options import chosen
 
-    assert group_choice(compose_cfg([f"{group}={name}"]), group) == name
+    cfg = compose_cfg([f"{group}={name}"])
+    assert chosen(cfg, group) == name
+    assert chosen(cfg, "task") == "train_eval" and "hydra" not in cfg.choices
+
+
+def test_chosen_without_a_record_names_the_group(compose_cfg):
+    from fcndepth.errors import ConfigError
+    from fcndepth.options import chosen
+
+    cfg = compose_cfg([])
+    cfg.choices = {}
+    with pytest.raises(ConfigError, match="choices.model: the config does not record"):
+        chosen(cfg, "model")
 
 
 def _cli(tmp_path: Path, *overrides: str, full_error: bool = False) -> subprocess.CompletedProcess:

@@ -1,4 +1,4 @@
-"""fcndepth.device.keep_freed_memory: large tensors come from glibc's heap, not fresh mmap regions."""
+"""fcndepth.speed.runtime: large tensors come from glibc's heap once tuned; the entry point applies ``runtime``."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ libc = ctypes.CDLL(ctypes.util.find_library("c"))
 libc.mallinfo2.restype = MallInfo2
 tune = sys.argv[1] == "1"
 if tune:
-    from fcndepth.device import keep_freed_memory
+    from fcndepth.speed.runtime import keep_freed_memory
     assert keep_freed_memory() and keep_freed_memory()
 x = torch.empty(64 << 20, dtype=torch.uint8)  # 64 MiB, above any mmap threshold
 x.fill_(1)
@@ -50,66 +50,31 @@ def test_large_tensors_come_from_the_heap_once_tuned() -> None:
 
 
 @pytest.mark.parametrize("setting", [True, False])
-def test_run_task_applies_the_setting(setting, compose_cfg, monkeypatch) -> None:
-    import fcndepth.device as device
-    import fcndepth.tasks.aggregate as aggregate
-    from fcndepth.tasks import run_task
+def test_apply_runtime_follows_the_setting(setting, compose_cfg, monkeypatch) -> None:
+    import fcndepth.speed.runtime as runtime
 
     calls = []
-    monkeypatch.setattr(device, "keep_freed_memory", lambda: calls.append(1) or True)
-    monkeypatch.setattr(aggregate, "run", lambda cfg: {"ran": True})
-    cfg = compose_cfg(["task=aggregate", f"malloc_keep_freed={str(setting).lower()}"])
-    assert run_task(cfg) == {"ran": True}
+    monkeypatch.setattr(runtime, "keep_freed_memory", lambda: calls.append(1) or True)
+    cfg = compose_cfg([f"runtime.malloc_keep_freed={str(setting).lower()}"])
+    assert runtime.apply_runtime(cfg.runtime) == {"malloc_keep_freed": setting}
     assert calls == ([1] if setting else [])
+    assert runtime.apply_runtime(None) == {"malloc_keep_freed": False} and len(calls) == int(setting)
 
 
-def test_thread_map_runs_every_item_and_reraises() -> None:
-    import threading
-
-    import torch
-
-    from fcndepth.device import thread_map, torch_threads
-
-    seen = [0] * 50
-    names = set()
-
-    def work(i: int) -> None:
-        seen[i] += i
-        names.add(threading.current_thread().name)
-
-    thread_map(work, 50, workers=3)
-    assert seen == list(range(50))
-    assert any(n.startswith("fcndepth-3") for n in names)
-    names.clear()
-    with torch_threads(1):
-        assert torch.get_num_threads() == 1
-        thread_map(work, 5)  # one PyTorch thread: inline, in the caller's thread
-    assert names == {threading.current_thread().name}
-
-    def fail(i: int) -> None:
-        if i == 7:
-            raise ValueError("item 7")
-
-    with pytest.raises(ValueError, match="item 7"):
-        thread_map(fail, 20, workers=2)
-
-
-def test_thread_map_inside_a_pool_item_runs_inline() -> None:
-    import threading
-
-    from fcndepth.device import thread_map
-
-    inner: dict[int, set[str]] = {}
-
-    def outer(i: int) -> None:
-        names: set[str] = set()
-        # Two workers each waiting on the same 2-thread pool would deadlock; nested calls run in the item's thread.
-        thread_map(lambda j: names.add(threading.current_thread().name), 8, workers=2)
-        inner[i] = names | {threading.current_thread().name}
-
-    done = threading.Event()
-    runner = threading.Thread(target=lambda: (thread_map(outer, 4, workers=2), done.set()), daemon=True)
-    runner.start()
-    assert done.wait(timeout=30), "nested thread_map deadlocked"
-    assert sorted(inner) == [0, 1, 2, 3]
-    assert all(len(names) == 1 and next(iter(names)).startswith("fcndepth-2") for names in inner.values())
+def test_the_entry_point_applies_runtime_and_records_choices(tmp_path) -> None:
+    # A fresh interpreter: the allocator setting is process-wide. task=aggregate over an empty folder is the
+    # cheapest task; the probe reads the allocator flag and the choices the entry point recorded.
+    script = (
+        "import sys, fcndepth.__main__ as m, fcndepth.speed.runtime as r, fcndepth.tasks as t\n"
+        "seen = {}\n"
+        "def fake(cfg):\n"
+        "    seen.update(tuned=r._malloc_tuned, model=cfg.choices.model, task=cfg.choices.task)\n"
+        "    return {}\n"
+        "m.run_task = fake\n"
+        "sys.argv = ['fcndepth', 'model=fcn_image', 'task=aggregate', f'hydra.run.dir={sys.argv[1]}']\n"
+        "m.main()\n"
+        "print(seen)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script, str(tmp_path / "run")], capture_output=True, text=True,
+                         check=True)
+    assert f"'tuned': {GLIBC}, 'model': 'fcn_image', 'task': 'aggregate'" in out.stdout

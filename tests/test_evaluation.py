@@ -86,11 +86,9 @@ class TestEvaluateModel:
                 ev.update(model(x), item["depth"][None], item["valid"][None], [item["name"]])
         assert got == pytest.approx(ev.compute(), rel=1e-6)
 
-    def test_corruption_hits_both_frames_before_flow(self):
+    def test_flow_sees_the_loaded_frames(self):
+        # Corrupted frames are the sweep's loop (tests/test_sweep.py checks that flow is computed from them).
         seen = []
-
-        def darken(image_t, image_prev, depth=None, generator=None):
-            return image_t * 0.5, image_prev * 0.25
 
         def spy(image_t, image_prev, batch=None):
             seen.append((image_t.clone(), image_prev.clone()))
@@ -98,10 +96,10 @@ class TestEvaluateModel:
 
         data = PairDataset(2)
         evaluate_model(small_model().eval(), make_loader(data, 2), DepthEvaluator(max_depth_m=200.0), spy,
-                       FlowNormalization(), torch.device("cpu"), corruption=darken, progress=False)
+                       FlowNormalization(), torch.device("cpu"), progress=False)
         batch = next(iter(make_loader(data, 2)))
-        torch.testing.assert_close(seen[0][0], batch["image_t"] * 0.5)
-        torch.testing.assert_close(seen[0][1], batch["image_prev"] * 0.25)
+        torch.testing.assert_close(seen[0][0], batch["image_t"])
+        torch.testing.assert_close(seen[0][1], batch["image_prev"])
 
     def test_examples_are_kept(self):
         keep = ExampleCollector(3, stride=2)
@@ -123,7 +121,7 @@ class TestReferences:
         assert node._target_ == "fcndepth.models.baselines.GroundPlane"
 
     def test_unknown_name_lists_the_known_ones(self):
-        with pytest.raises(ConfigError, match="no conf/model/nope.yaml; known models: .*fcn_flow"):
+        with pytest.raises(ConfigError, match=r"no conf/model/nope.yaml\); known: .*fcn_flow"):
             model_config_by_name(self.CFG, "nope")
 
     def test_median_depth_is_fitted_on_the_training_frames(self):
@@ -162,3 +160,63 @@ def test_load_only_reaches_through_subsets_and_leaves_other_datasets_whole():
     assert nested[0] == {"index": 2, "fields": fields} and nested[1] == {"index": 3, "fields": fields}
     plain = LoadOnly(Subset([{"a": 1}, {"a": 2}], [1]), fields)
     assert plain[0] == {"a": 2}
+
+
+class TestEvaluationContext:
+    """fcndepth.eval_setup.evaluation_context: the setup of evaluate, sweep, bench_sweep and predict."""
+
+    @staticmethod
+    def _cfg(compose_cfg, root, *extra):
+        return compose_cfg(["data=folder", f"data.root={root}", "data.height=32", "data.width=64", "device=cpu",
+                            "flow=zero", *extra])
+
+    def test_model_data_flow_and_loader(self, compose_cfg, tmp_path):
+        from fcndepth.eval_setup import evaluation_context
+        from tests.predict_helpers import ZERO_FLOW, random_frames, small_checkpoint
+
+        ckpt, folder = small_checkpoint(tmp_path, ZERO_FLOW), random_frames(tmp_path, 3)
+        ctx = evaluation_context(self._cfg(compose_cfg, folder), ckpt, split=None, precision="fp32", max_frames=2)
+        assert (ctx.name, ctx.ckpt, ctx.split, ctx.precision, ctx.folder) == ("small", ckpt, "test", "fp32", folder)
+        assert len(ctx.dataset) == 2 and isinstance(ctx.flow_backend, ZeroFlow) and ctx.fields == {"frames"}
+        assert not ctx.model.training and ctx.flow_norm == FlowNormalization()
+        assert next(iter(ctx.loader(2)))["image_t"].shape == (2, 3, H, W)
+
+    def test_flow_modes(self, compose_cfg, tmp_path):
+        from fcndepth.errors import CheckpointError
+        from fcndepth.eval_setup import evaluation_context
+        from tests.predict_helpers import ZERO_FLOW, random_frames, small_checkpoint
+
+        ckpt, cfg = small_checkpoint(tmp_path, ZERO_FLOW), self._cfg(compose_cfg, random_frames(tmp_path, 2), "flow=gt")
+        with pytest.raises(CheckpointError, match=r"small.pt \(small\) cannot be evaluated on this data: flow=gt "
+                                                  "needs a dataset with ground-truth flow"):
+            evaluation_context(cfg, ckpt, split="test", precision="fp32")
+        with pytest.raises(ConfigError, match="flow=gt needs a dataset with ground-truth flow") as caught:
+            evaluation_context(cfg, ckpt, split="test", precision="fp32", flow="always")
+        assert not isinstance(caught.value, CheckpointError)
+        assert evaluation_context(cfg, ckpt, split="test", precision="fp32", flow="none").flow_backend is None
+        with pytest.raises(ConfigError, match="flow must be one of"):
+            evaluation_context(cfg, ckpt, split="test", precision="fp32", flow="sometimes")
+
+    def test_options_then_checkpoint_then_data(self, compose_cfg, tmp_path):
+        from fcndepth.errors import CheckpointError
+        from fcndepth.eval_setup import evaluation_context
+        from tests.predict_helpers import ZERO_FLOW, random_frames, small_checkpoint
+
+        ckpt, absent = small_checkpoint(tmp_path, ZERO_FLOW), self._cfg(compose_cfg, tmp_path / "absent")
+        called = []
+        with pytest.raises(ConfigError, match="precision: expected auto, bf16 or fp32"):
+            evaluation_context(absent, lambda: called.append(1) or ckpt, split="test", precision="fp64")
+        assert not called  # a default model would be trained only once the options are known to be good
+        with pytest.raises(CheckpointError, match="checkpoint not found"):
+            evaluation_context(absent, tmp_path / "nope.pt", split="test", precision="fp32")
+
+        def refuse(meta, path):
+            raise CheckpointError(f"refused {path.name} ({meta['model_name']})")
+
+        with pytest.raises(CheckpointError, match=r"refused small.pt \(small\)"):
+            evaluation_context(absent, ckpt, split="test", precision="fp32", check_model=refuse)
+        with pytest.raises(DataError, match="does not exist"):
+            evaluation_context(absent, ckpt, split="test", precision="fp32")
+        with pytest.raises(ConfigError, match=r"task.split: .* has no split 'val'; splits: \['test'\]"):
+            evaluation_context(self._cfg(compose_cfg, random_frames(tmp_path, 2)), ckpt, split="val",
+                               precision="fp32")

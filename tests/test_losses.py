@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import math
-from importlib.resources import files
 
+import numpy as np
 import pytest
 import torch
 from hydra.utils import instantiate
@@ -14,15 +14,18 @@ from fcndepth.errors import ConfigError, ShapeError
 from fcndepth.losses import (
     BerHuLoss,
     DepthLoss,
+    LogRMSEGradLoss,
     LogRMSELoss,
     RMSELoss,
     ScaleInvariantLogLoss,
     berhu,
+    gradient_matching,
     log_rmse,
     loss_mask,
     rmse,
     si_log,
 )
+from fcndepth.options import load, options
 
 LN2 = math.log(2.0)
 
@@ -45,7 +48,29 @@ HAND = {
     "si_log": (ScaleInvariantLogLoss(0.5, 0.5, 200.0), 31.0 / 32.0 * LN2**2),
     # c = 0.2 · 6 = 1.2: |1| ≤ c → 1; 6 > c → (36 + 1.44) / 2.4 = 15.6; mean (1 + 0 + 0 + 15.6) / 4 = 4.15.
     "berhu": (BerHuLoss(0.2, 0.5, 200.0), 4.15),
+    # R = ln2, 0, 0, 2 ln2 on the top row (the bottom row is not counted): horizontal pairs |0 − ln2|, |0 − 0|,
+    # |2 ln2 − 0| → mean ln2; no vertical pair; at scale 1 the pair (col 0, col 2) gives |0 − ln2| = ln2.
+    # The term is ln2 at both scales: log_rmse + 0.5 ln2.
+    "log_rmse_grad": (LogRMSEGradLoss(0.5, 2, 0.5, 200.0), LN2 * math.sqrt(5.0) / 2.0 + 0.5 * LN2),
 }
+
+
+def gradient_matching_reference(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray, scales: int) -> float:
+    """The gradient-matching term by explicit loops over pixels, in float64."""
+    r = np.log(np.where(mask, pred, 1.0).astype(np.float64)) - np.log(np.where(mask, gt, 1.0).astype(np.float64))
+    terms = []
+    for k in range(scales):
+        rk, mk = r[..., :: 2**k, :: 2**k], mask[..., :: 2**k, :: 2**k]
+        total, n = 0.0, 0
+        for b, c, y, x in np.ndindex(*rk.shape):
+            for dy, dx in ((0, 1), (1, 0)):
+                y2, x2 = y + dy, x + dx
+                if y2 < rk.shape[2] and x2 < rk.shape[3] and mk[b, c, y, x] and mk[b, c, y2, x2]:
+                    total += abs(rk[b, c, y2, x2] - rk[b, c, y, x])
+                    n += 1
+        if n:
+            terms.append(total / n)
+    return float(np.mean(terms)) if terms else 0.0
 
 
 class TestHandComputed:
@@ -74,6 +99,24 @@ class TestHandComputed:
         valid[1] = False
         assert float(si_log(pred, gt, valid, 1.0)) == pytest.approx(0.0, abs=1e-7)
 
+    @pytest.mark.parametrize("scales", [1, 3])
+    def test_gradient_matching_against_loops(self, scales: int) -> None:
+        gen = torch.Generator().manual_seed(3)
+        gt = torch.rand(2, 1, 7, 9, generator=gen, dtype=torch.float64) * 30 + 1
+        pred = gt * torch.exp(torch.randn(gt.shape, generator=gen, dtype=torch.float64) * 0.3)
+        mask = torch.rand(gt.shape, generator=gen) > 0.3
+        expected = gradient_matching_reference(pred.numpy(), gt.numpy(), mask.numpy(), scales)
+        assert float(gradient_matching(pred, gt, mask, scales)) == pytest.approx(expected, rel=1e-12)
+
+    def test_gradient_matching_ignores_each_images_scale(self) -> None:
+        gen = torch.Generator().manual_seed(4)
+        gt = torch.rand(2, 1, 8, 8, generator=gen, dtype=torch.float64) * 30 + 1
+        pred = gt * torch.exp(torch.randn(gt.shape, generator=gen, dtype=torch.float64) * 0.3)
+        mask = torch.ones_like(gt, dtype=torch.bool)
+        rescaled = pred * torch.tensor([2.0, 0.3], dtype=torch.float64).view(2, 1, 1, 1)
+        torch.testing.assert_close(gradient_matching(rescaled, gt, mask), gradient_matching(pred, gt, mask))
+        assert float(gradient_matching(gt * 3.0, gt, mask)) == pytest.approx(0.0, abs=1e-12)
+
     def test_log_rmse_pools_over_batch(self) -> None:
         pred = torch.tensor([2.0, 1.0, 1.0, 1.0]).view(2, 1, 1, 2)
         valid = torch.tensor([True, False, True, True]).view(2, 1, 1, 2)
@@ -87,7 +130,8 @@ class TestBehaviour:
         pred, gt, valid = case()
         mask = loss_mask(gt, valid, 0.5, 200.0)
         fn = {"log_rmse": log_rmse, "rmse": rmse, "si_log": lambda p, g, m: si_log(p, g, m, 0.5),
-              "berhu": lambda p, g, m: berhu(p, g, m, 0.2)}[name]
+              "berhu": lambda p, g, m: berhu(p, g, m, 0.2),
+              "log_rmse_grad": lambda p, g, m: log_rmse(p, g, m) + 0.5 * gradient_matching(p, g, m, 2)}[name]
         torch.testing.assert_close(HAND[name][0](pred, gt, valid), fn(pred, gt, mask))
 
     @pytest.mark.parametrize("name", sorted(HAND))
@@ -106,7 +150,7 @@ class TestBehaviour:
 
     # BerHu's c follows the largest error without a gradient, which finite differences do see: it has
     # its own hand-computed gradient test below.
-    @pytest.mark.parametrize("name", ["log_rmse", "rmse", "si_log"])
+    @pytest.mark.parametrize("name", ["log_rmse", "rmse", "si_log", "log_rmse_grad"])
     def test_gradcheck(self, name: str) -> None:
         torch.manual_seed(0)
         gt = torch.rand(2, 1, 3, 3, dtype=torch.float64) * 10 + 1
@@ -148,18 +192,21 @@ class TestExceptions:
             ScaleInvariantLogLoss(lambda_=1.5)
         with pytest.raises(ConfigError, match="threshold_rel"):
             BerHuLoss(threshold_rel=0.0)
+        with pytest.raises(ConfigError, match="grad_weight: expected a value >= 0"):
+            LogRMSEGradLoss(grad_weight=-1.0)
+        with pytest.raises(ConfigError, match="scales: expected an integer >= 1"):
+            LogRMSEGradLoss(scales=0)
         with pytest.raises(ConfigError, match="min_depth_m < max_depth_m"):
             RMSELoss(min_depth_m=0.0)
 
 
-LOSS_DIR = files("fcndepth.conf") / "loss"
-LOSS_NAMES = sorted(p.name[:-5] for p in LOSS_DIR.iterdir() if p.name.endswith(".yaml"))
+LOSS_NAMES = options("loss")
 
 
 @pytest.mark.parametrize("name", LOSS_NAMES)
 def test_yaml_instantiates_with_model_range(name: str) -> None:
-    model = OmegaConf.load(str(files("fcndepth.conf") / "model" / "fcn_flow.yaml"))
-    root = OmegaConf.create({"model": model, "loss": OmegaConf.load(str(LOSS_DIR / f"{name}.yaml"))})
+    model = load("model", "fcn_flow")
+    root = OmegaConf.create({"model": model, "loss": load("loss", name)})
     loss = instantiate(root.loss)
     assert isinstance(loss, DepthLoss) and loss.name == name
     assert (loss.min_depth_m, loss.max_depth_m) == (model.min_depth_m, model.max_depth_m)
@@ -168,7 +215,7 @@ def test_yaml_instantiates_with_model_range(name: str) -> None:
 
 
 def test_default_loss_is_log_rmse() -> None:
-    assert "log_rmse" in LOSS_NAMES and {"rmse", "si_log", "berhu"} <= set(LOSS_NAMES)
+    assert "log_rmse" in LOSS_NAMES and {"rmse", "si_log", "berhu", "log_rmse_grad"} <= set(LOSS_NAMES)
 
 
 @pytest.mark.parametrize("name", LOSS_NAMES)

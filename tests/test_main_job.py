@@ -60,6 +60,8 @@ def test_main_job_writes_every_output_and_evaluate_reproduces_it(tmp_path, tiny_
 
     model, meta = load_model(run / "checkpoints" / "best.pt", "cpu")
     assert meta["model_name"] == "fcn_flow_small" and meta["height"] == 64 and meta["width"] == 192
+    # Hydra's runtime choices, recorded by the entry point (the CLI ran it).
+    assert meta["choices"]["model"] == "fcn_flow_small" and meta["choices"]["task"] == "train_eval"
     assert meta["flow"]["_target_"] == "fcndepth.flow.dis.DISFlow"
     assert meta["single_frames"] is True  # the default (and tiny) trainer shows 30 % of pairs without motion
     assert isinstance(model, torch.nn.Module)

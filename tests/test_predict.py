@@ -159,6 +159,8 @@ class TestTaskHelpers:
             predict.flow_config(cfg, meta, "mine", [])
 
     def test_resolve_split(self):
+        from fcndepth.eval_setup import resolve_split
+
         class Source:
             def __init__(self, splits):
                 self.splits = splits
@@ -166,14 +168,14 @@ class TestTaskHelpers:
             def describe(self):
                 return "src"
 
-        assert predict.resolve_split(Source(("test",)), None) == "test"
-        assert predict.resolve_split(Source(("train", "val", "test")), None) == "test"
-        assert predict.resolve_split(Source(("only",)), None) == "only"
-        assert predict.resolve_split(Source(("train", "val")), "val") == "val"
+        assert resolve_split(Source(("test",)), None) == "test"
+        assert resolve_split(Source(("train", "val", "test")), None) == "test"
+        assert resolve_split(Source(("only",)), None) == "only"
+        assert resolve_split(Source(("train", "val")), "val") == "val"
         with pytest.raises(ConfigError, match="no 'test'; choose one"):
-            predict.resolve_split(Source(("train", "val")), None)
+            resolve_split(Source(("train", "val")), None)
         with pytest.raises(ConfigError, match="has no split 'x'"):
-            predict.resolve_split(Source(("test",)), "x")
+            resolve_split(Source(("test",)), "x")
 
     def test_resized_items_are_block_means_with_scaled_intrinsics(self):
         g = torch.Generator().manual_seed(0)

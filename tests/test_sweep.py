@@ -217,9 +217,11 @@ TINY = ["data=virtual_city_tiny", "model=fcn_flow_small", "trainer.epochs=1", "t
 @pytest.fixture(scope="module")
 def composer(tmp_path_factory):
     """Return ``compose(overrides, experiment, base) -> cfg`` on the tiny data, and the module's folder."""
-    from hydra import compose, initialize_config_module
+    from hydra import initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
     from omegaconf import open_dict
+
+    from tests.hydra_helpers import compose_run
 
     root = tmp_path_factory.mktemp("sweep")
     runs = iter(range(1000))
@@ -228,7 +230,7 @@ def composer(tmp_path_factory):
         if not GlobalHydra.instance().is_initialized():
             initialize_config_module(config_module="fcndepth.conf", version_base="1.3")
         extra = [f"+experiment={experiment}"] if experiment else []
-        cfg = compose(config_name="config", overrides=[*extra, *base, *overrides])
+        cfg = compose_run([*extra, *base, *overrides])
         with open_dict(cfg):
             cfg.paths.data_dir = str(root / "data")
             cfg.paths.log_dir = str(root / "logs")
@@ -478,7 +480,7 @@ class TestBenchReference:
     def test_no_reference(self):
         from fcndepth.tasks.bench_sweep import reference_op
 
-        with pytest.raises(ValueError, match="no per-image reference for 'fog s1'"):
+        with pytest.raises(ConfigError, match=r"no per-image reference for .fog s1. \(PairFog\)"):
             reference_op(parse_conditions([{"name": "fog", "severities": [1]}])[0][1])
 
 

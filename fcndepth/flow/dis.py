@@ -23,9 +23,9 @@ import cv2
 import numpy as np
 import torch
 
-from fcndepth.device import thread_map
 from fcndepth.errors import ConfigError
 from fcndepth.flow.base import FlowBackend, to_gray_uint8
+from fcndepth.speed.threads import thread_map
 
 PRESETS = {
     "ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,

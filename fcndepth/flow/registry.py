@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
-from importlib.resources import files
 from typing import Any
 
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from fcndepth.errors import ConfigError
+from fcndepth.options import load, options
 
 
 def known_backends() -> list[str]:
     """Return the backend names, one per yaml in ``conf/flow`` (e.g. ``dis``, ``gt``, ``tvl1``, ``zero``)."""
-    folder = files("fcndepth.conf") / "flow"
-    return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
+    return options("flow")
 
 
 def backend_config(name: str, root: DictConfig | dict[str, Any] | None = None) -> DictConfig:
@@ -29,7 +28,7 @@ def backend_config(name: str, root: DictConfig | dict[str, Any] | None = None) -
     """
     if name not in known_backends():
         raise ConfigError(f"flow: unknown backend {name!r}; known: {', '.join(known_backends())}")
-    node = OmegaConf.create((files("fcndepth.conf") / "flow" / f"{name}.yaml").read_text(encoding="utf-8"))
+    node = load("flow", name)
     merged = OmegaConf.merge(OmegaConf.create(root or {}), {"flow": None})
     merged.flow = node
     return merged.flow

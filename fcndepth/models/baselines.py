@@ -1,7 +1,8 @@
 """Reference baselines evaluated like any model: the training set's median depth, and a flat road.
 
 A learned model only means something next to these rows: on real KITTI frames the flat-road prior alone
-reaches δ<1.25 of about 0.5-0.6, above the paper's figure for its synthetic-trained network.
+reaches δ<1.25 of about 0.5-0.6, above the paper's figure for its synthetic-trained network. Both satisfy
+:class:`~fcndepth.models.protocol.DepthModel`, as the networks do (``trainable = False``, no parameters).
 """
 
 from __future__ import annotations

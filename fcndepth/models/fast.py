@@ -1,14 +1,15 @@
 """A depth FCN designed for speed on CPUs (oneDNN, bf16 on AMX): the paper's layout, cheaper layers.
 
-Same encoder stages as :class:`~fcndepth.models.fcn.DepthFCN` (3×3 convolutions, strides 2, 2, 2, 1, 2,
-×16 down, ReLU, no pooling), but every upsampling is a *sub-pixel* convolution instead of a transposed
-one: a convolution computes ``r²·C`` channels at low resolution and ``pixel_shuffle(r)`` rearranges them
-into ``C`` channels at ``r×`` the resolution (Shi et al., CVPR 2016). With a 1×1 kernel this is exactly a
-transposed convolution with kernel = stride = r (tests/speed/test_fast_model.py checks the identity); the
-3×3 convolution after it supplies the spatial context that the overlapping kernels of ``DepthFCN``'s
-transposed convolutions had. The reason is speed: a profile of ``DepthFCN`` under bf16 showed its
-transposed convolutions on the slow non-oneDNN path (the last one, with one output channel, alone about a
-third of the forward pass at 128×416), while plain convolutions run on oneDNN / AMX.
+The same encoder as :class:`~fcndepth.models.fcn.DepthFCN` (:class:`~fcndepth.models.layers.Encoder`: 3×3
+convolutions, strides 2, 2, 2, 1, 2, ×16 down, ReLU, no pooling), but every upsampling is a *sub-pixel*
+convolution instead of a transposed one: a convolution computes ``r²·C`` channels at low resolution and
+``pixel_shuffle(r)`` rearranges them into ``C`` channels at ``r×`` the resolution (Shi et al., CVPR 2016).
+With a 1×1 kernel this is exactly a transposed convolution with kernel = stride = r
+(tests/speed/test_fast_model.py checks the identity); the 3×3 convolution after it supplies the spatial
+context that the overlapping kernels of ``DepthFCN``'s transposed convolutions had. The reason is speed: a
+profile of ``DepthFCN`` under bf16 showed its transposed convolutions on the slow non-oneDNN path (the last
+one, with one output channel, alone about a third of the forward pass at 128×416), while plain convolutions
+run on oneDNN / AMX.
 
 Decoder: ×2 sub-pixel up to 1/8, optional concatenation with the encoder's 1/8 features and a 3×3
 convolution that fuses them; the same to 1/4; then a 3×3 convolution to 16 channels shuffled ×4 to one
@@ -27,27 +28,19 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-from fcndepth.models.fcn import positive_ints
 from fcndepth.models.inputs import input_channels
-from fcndepth.models.layers import LogDepthHead, ReLU, check_depth_range, check_model_input, checks_enabled
+from fcndepth.models.layers import (
+    Encoder,
+    LogDepthHead,
+    check_depth_range,
+    check_model_input,
+    checks_enabled,
+    conv3x3_relu,
+    positive_ints,
+)
 
-ENCODER_STRIDES = (2, 2, 2, 1, 2)
-DOWNSAMPLE = 16
 # Channels of the last convolution before the ×4 shuffle: 4² = one score per output pixel.
 FINAL_SHUFFLE = 4
-
-
-def conv3x3(in_channels: int, out_channels: int, stride: int = 1, separable: bool = False) -> nn.Sequential:
-    """Return a 3×3 convolution (or depthwise 3×3 → ReLU → pointwise 1×1 when ``separable``) followed by ReLU."""
-    if separable:
-        layers: list[nn.Module] = [
-            nn.Conv2d(in_channels, in_channels, 3, stride=stride, padding=1, groups=in_channels),
-            ReLU(inplace=True),
-            nn.Conv2d(in_channels, out_channels, 1),
-        ]
-    else:
-        layers = [nn.Conv2d(in_channels, out_channels, 3, stride=stride, padding=1)]
-    return nn.Sequential(*layers, ReLU(inplace=True))
 
 
 def subpixel_up(in_channels: int, out_channels: int, factor: int = 2) -> nn.Sequential:
@@ -55,12 +48,15 @@ def subpixel_up(in_channels: int, out_channels: int, factor: int = 2) -> nn.Sequ
     return nn.Sequential(
         nn.Conv2d(in_channels, factor * factor * out_channels, 1),
         nn.PixelShuffle(factor),
-        ReLU(inplace=True),
+        nn.ReLU(inplace=True),
     )
 
 
-class FastDepthFCN(nn.Module):
+class FastDepthFCN(Encoder):
     """Return metric depth from an RGB frame (optionally with flow) through a speed-oriented FCN.
+
+    The encoder stages ``enc1`` … ``enc5`` are :class:`~fcndepth.models.layers.Encoder`'s; the decoder is
+    ``up1``, ``fuse1``, ``up2``, ``fuse2``, ``score``, ``shuffle`` and ``head``.
 
     Args:
         inputs: ``"image"`` (3 channels) or ``"image+flow"`` (5 channels: RGB then normalised u, v).
@@ -97,25 +93,21 @@ class FastDepthFCN(nn.Module):
         min_depth_m: float = 0.5,
         max_depth_m: float = 200.0,
     ) -> None:
-        super().__init__()
+        in_channels = input_channels(str(inputs))
+        super().__init__(in_channels, widths, separable=bool(separable))
         self.inputs = str(inputs)
-        self.in_channels = input_channels(self.inputs)
-        self.widths = positive_ints(widths, 5, "model.widths")
+        self.in_channels = in_channels
+        self.widths = self.num_ch_enc
         self.decoder_widths = positive_ints(decoder_widths, 2, "model.decoder_widths")
         self.skip = bool(skip)
         self.separable = bool(separable)
         self.min_depth_m, self.max_depth_m = check_depth_range(min_depth_m, max_depth_m, "model")
         w, (d1, d2) = self.widths, self.decoder_widths
-        chans = (self.in_channels, *w)
-        self.enc1, self.enc2, self.enc3, self.enc4, self.enc5 = (
-            conv3x3(chans[i], chans[i + 1], ENCODER_STRIDES[i], separable=self.separable and i > 0)
-            for i in range(5)
-        )
         extra3, extra2 = (w[2], w[1]) if self.skip else (0, 0)
         self.up1 = subpixel_up(w[4], d1)
-        self.fuse1 = conv3x3(d1 + extra3, d1, separable=self.separable)
+        self.fuse1 = conv3x3_relu(d1 + extra3, d1, separable=self.separable)
         self.up2 = subpixel_up(d1, d2)
-        self.fuse2 = conv3x3(d2 + extra2, d2, separable=self.separable)
+        self.fuse2 = conv3x3_relu(d2 + extra2, d2, separable=self.separable)
         self.score = nn.Conv2d(d2, FINAL_SHUFFLE * FINAL_SHUFFLE, 3, padding=1)
         self.shuffle = nn.PixelShuffle(FINAL_SHUFFLE)
         self.head = LogDepthHead(self.min_depth_m, self.max_depth_m)
@@ -131,10 +123,9 @@ class FastDepthFCN(nn.Module):
             ShapeError: if ``x`` is not (B, in_channels, H, W) float with H and W multiples of 16.
         """
         if checks_enabled():
-            check_model_input(x, self.in_channels, DOWNSAMPLE, type(self).__name__)
-        f2 = self.enc2(self.enc1(x))
-        f3 = self.enc3(f2)
-        u = self.up1(self.enc5(self.enc4(f3)))
+            check_model_input(x, self.in_channels, self.downsample, type(self).__name__)
+        _, f2, f3, _, f5 = self.features(x)
+        u = self.up1(f5)
         u = self.fuse1(torch.cat([u, f3], dim=1) if self.skip else u)
         u = self.up2(u)
         u = self.fuse2(torch.cat([u, f2], dim=1) if self.skip else u)

@@ -1,8 +1,9 @@
 """The paper's fully convolutional depth network (Mancini et al., IROS 2016) and its variants.
 
-Encoder: five 3×3 convolutions with stride 2 at layers 1, 2, 3 and 5 (×16 down), ReLU after each, no
-pooling. Decoder: three transposed convolutions up ×2, ×2, ×4 (ReLU after the first two); the last one
-gives one score per pixel that :class:`~fcndepth.models.layers.LogDepthHead` turns into metres.
+Encoder (:class:`~fcndepth.models.layers.Encoder`, shared with the rest of the zoo): five 3×3 convolutions
+with stride 2 at layers 1, 2, 3 and 5 (×16 down), ReLU after each, no pooling. Decoder: three transposed
+convolutions up ×2, ×2, ×4 (ReLU after the first two); the last one gives one score per pixel that
+:class:`~fcndepth.models.layers.LogDepthHead` turns into metres.
 
 The paper's figure with the layer widths is lost, so the widths are our choice: the default
 ``widths = (64, 128, 256, 256, 512)`` with decoder widths ``(256, 128)`` costs about 10 GFLOP at 192×640
@@ -31,21 +32,21 @@ from fcndepth.models.camera import (
 )
 from fcndepth.models.inputs import input_channels
 from fcndepth.models.layers import (
+    Encoder,
     LogDepthHead,
-    ReLU,
     check_depth_range,
     check_model_input,
     checks_enabled,
-    conv3x3_relu,
+    positive_ints,
     upconv,
 )
 
-ENCODER_STRIDES = (2, 2, 2, 1, 2)
-DOWNSAMPLE = 16
 
-
-class DepthFCN(nn.Module):
+class DepthFCN(Encoder):
     """Return metric depth from an RGB frame, optionally with the optical flow to the previous frame.
+
+    The encoder stages ``enc1`` … ``enc5`` are :class:`~fcndepth.models.layers.Encoder`'s; the decoder is
+    ``up1``, ``up2``, ``up3`` and ``head``.
 
     Args:
         inputs: ``"image"`` (3 channels) or ``"image+flow"`` (5 channels: RGB then normalised u, v).
@@ -102,10 +103,11 @@ class DepthFCN(nn.Module):
         street_half_width_m: float = 0.0,
         road_anchor: bool = False,
     ) -> None:
-        super().__init__()
+        in_channels = input_channels(str(inputs))
+        super().__init__(in_channels + (CAMERA_CHANNELS if bool(camera_channels) else 0), widths)
         self.inputs = str(inputs)
-        self.in_channels = input_channels(self.inputs)
-        self.widths = positive_ints(widths, 5, "model.widths")
+        self.in_channels = in_channels
+        self.widths = self.num_ch_enc
         if decoder_widths is None:
             decoder_widths = (self.widths[2], self.widths[1])
         self.decoder_widths = positive_ints(decoder_widths, 2, "model.decoder_widths")
@@ -126,14 +128,10 @@ class DepthFCN(nn.Module):
             raise ConfigError(f"model.ground_prior_far_m must lie inside the depth range ({self.min_depth_m}, "
                               f"{self.max_depth_m}), got {ground_prior_far_m}")
 
-        chans = (self.in_channels + (CAMERA_CHANNELS if self.camera_channels else 0), *self.widths)
-        self.enc1, self.enc2, self.enc3, self.enc4, self.enc5 = (
-            conv3x3_relu(chans[i], chans[i + 1], ENCODER_STRIDES[i]) for i in range(5)
-        )
         d1, d2 = self.decoder_widths
         extra3, extra2 = (self.widths[2], self.widths[1]) if self.skip else (0, 0)
-        self.up1 = nn.Sequential(upconv(self.widths[4], d1, 2), ReLU(inplace=True))
-        self.up2 = nn.Sequential(upconv(d1 + extra3, d2, 2), ReLU(inplace=True))
+        self.up1 = nn.Sequential(upconv(self.widths[4], d1, 2), nn.ReLU(inplace=True))
+        self.up2 = nn.Sequential(upconv(d1 + extra3, d2, 2), nn.ReLU(inplace=True))
         self.up3 = upconv(d2 + extra2, 1, 4)
         self.head = LogDepthHead(self.min_depth_m, self.max_depth_m)
         # Zero bias and small weights in the last layer: the untrained net predicts about the geometric
@@ -157,10 +155,7 @@ class DepthFCN(nn.Module):
             cam = camera_channels(K, x.shape[0], x.shape[2], x.shape[3], self.camera_height_m, self.min_depth_m,
                                   self.max_depth_m, dtype=x.dtype, device=x.device)
             x = torch.cat([x, cam], dim=1)
-        f1 = self.enc1(x)
-        f2 = self.enc2(f1)
-        f3 = self.enc3(f2)
-        f5 = self.enc5(self.enc4(f3))
+        _, f2, f3, _, f5 = self.features(x)
         u1 = self.up1(f5)
         if self.skip:
             u1 = torch.cat([u1, f3], dim=1)
@@ -179,7 +174,7 @@ class DepthFCN(nn.Module):
 
     def _check(self, x: torch.Tensor, K: torch.Tensor | None) -> None:
         if checks_enabled():
-            check_model_input(x, self.in_channels, DOWNSAMPLE, type(self).__name__)
+            check_model_input(x, self.in_channels, self.downsample, type(self).__name__)
             if self.camera_channels or self.ground_prior or self.road_anchor:
                 check_intrinsics(K, x.shape[0])
 
@@ -191,14 +186,3 @@ class DepthFCN(nn.Module):
             f"ground_prior={self.ground_prior}, street_half_width_m={self.street_half_width_m}, "
             f"road_anchor={self.road_anchor}"
         )
-
-
-def positive_ints(values: Sequence[int], length: int, field: str) -> tuple[int, ...]:
-    """Return ``values`` as a tuple of ``length`` positive ints (YAML lists arrive as ListConfig)."""
-    try:
-        out = tuple(int(v) for v in values)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{field}: expected {length} positive integers, got {values!r}") from exc
-    if len(out) != length or min(out) <= 0:
-        raise ConfigError(f"{field}: expected {length} positive integers, got {list(out)}")
-    return out

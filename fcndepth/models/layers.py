@@ -1,5 +1,5 @@
-"""Small layers shared by the FCN zoo: strided 3×3 convolution blocks, transposed-convolution upsamplers,
-the log-depth output head, and the input check every model runs.
+"""Layers shared by the FCN zoo: the encoder (strided 3×3 convolution blocks), transposed-convolution
+upsamplers, the log-depth output head, and the input check every model runs.
 
 The depth parametrisation (one place, used by every FCN):
 
@@ -15,6 +15,7 @@ bits (steps up to 0.004), which over the ln(400) ≈ 6 range of log depth would 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import torch
 from torch import nn
@@ -22,43 +23,114 @@ from torch import nn
 from fcndepth.checks import check_shape
 from fcndepth.errors import ConfigError, ShapeError
 
+ENCODER_STRIDES = (2, 2, 2, 1, 2)
 
-class ReLU(nn.ReLU):
-    """``nn.ReLU`` (in place by default) with a faster path for bfloat16 inference on the CPU.
 
-    A bfloat16 value is negative exactly when its sign bit is set, that is when its 16 bits read as an int16 are
-    negative, so clamping those int16 at 0 is ReLU: 2.8 ms against 18 ms for torch's bfloat16 ``relu_`` on 24 M
-    values (a 56 x 32 x 64 x 208 activation of the sweep) on this project's 2-core CPU, where the bfloat16 ReLUs
-    took 0.8 of a model's 2.7 ms a frame. It is taken on a CPU bfloat16 tensor that records no gradient, outside
-    tracing and export; the results are torch's, except that -0.0 becomes +0.0 and a NaN with its sign bit set
-    becomes 0 (tests/models/test_layers.py). Every other case is ``nn.ReLU``'s.
+def positive_ints(values: Sequence[int], length: int, field: str) -> tuple[int, ...]:
+    """Return ``values`` as a tuple of ``length`` positive ints (YAML lists arrive as ListConfig).
+
+    Raises:
+        ConfigError: on another length, a non-integer or a value <= 0 (the message names ``field``).
+    """
+    try:
+        out = tuple(int(v) for v in values)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{field}: expected {length} positive integers, got {values!r}") from exc
+    if len(out) != length or min(out) <= 0:
+        raise ConfigError(f"{field}: expected {length} positive integers, got {list(out)}")
+    return out
+
+
+def conv3x3_relu(in_channels: int, out_channels: int, stride: int = 1, separable: bool = False) -> nn.Sequential:
+    """Return a 3×3 convolution (padding 1, the given stride) followed by ReLU.
+
+    With ``separable`` the convolution is depthwise 3×3 → ReLU → pointwise 1×1 (MobileNet style), so the
+    weights sit at indices 0 and 2 of the returned ``nn.Sequential``.
+    """
+    if separable:
+        layers: list[nn.Module] = [
+            nn.Conv2d(in_channels, in_channels, 3, stride=stride, padding=1, groups=in_channels),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(in_channels, out_channels, 1),
+        ]
+    else:
+        layers = [nn.Conv2d(in_channels, out_channels, 3, stride=stride, padding=1)]
+    return nn.Sequential(*layers, nn.ReLU(inplace=True))
+
+
+class Encoder(nn.Module):
+    """Return the five feature maps of the paper's encoder: strided 3×3 convolutions with ReLU, no pooling.
+
+    Stage ``enc{i}`` is :func:`conv3x3_relu` with stride ``strides[i - 1]``; with ``separable`` every stage
+    after the first is depthwise-separable. ``num_ch_enc`` lists the channels of the five features, the
+    contract with a decoder (monodepth2's); ``downsample`` is the product of the strides, which H and W must
+    be multiples of.
+
+    Models subclass it rather than hold one (:class:`~fcndepth.models.fcn.DepthFCN`,
+    :class:`~fcndepth.models.fast.FastDepthFCN`): the stages are then the model's own attributes, and their
+    weights keep the state-dict keys ``enc1.0.weight`` … ``enc5.0.bias`` that every checkpoint has, with no key
+    mapping. A subclass adds its decoder and its own ``forward`` (depth), reading the features with
+    :meth:`features` (docs/interfaces.md, "A new architecture").
+
+    Args:
+        in_channels: channels of the input.
+        widths: output channels of the five stages.
+        strides: stride of each stage.
+        separable: depthwise 3×3 + pointwise 1×1 convolutions in the stages after the first.
+
+    Raises:
+        ConfigError: on width or stride lists that are not five positive integers.
+
+    Shape:
+        - Input: (B, in_channels, H, W), H and W multiples of ``downsample``.
+        - Output: five tensors (B, num_ch_enc[i], H / s_i, W / s_i), s_i the product of the first i + 1 strides.
+
+    Example:
+        >>> enc = Encoder(5, (8, 8, 16, 16, 32))
+        >>> enc.num_ch_enc, enc.downsample
+        ((8, 8, 16, 16, 32), 16)
+        >>> [tuple(f.shape[1:]) for f in enc(torch.rand(1, 5, 32, 64))]
+        [(8, 16, 32), (8, 8, 16), (16, 4, 8), (16, 4, 8), (32, 2, 4)]
     """
 
-    def __init__(self, inplace: bool = True) -> None:
-        super().__init__(inplace=inplace)
+    def __init__(
+        self,
+        in_channels: int,
+        widths: Sequence[int],
+        strides: Sequence[int] = ENCODER_STRIDES,
+        separable: bool = False,
+    ) -> None:
+        super().__init__()
+        self.num_ch_enc = positive_ints(widths, 5, "model.widths")
+        self.strides = positive_ints(strides, 5, "encoder strides")
+        self.downsample = math.prod(self.strides)
+        chans = (int(in_channels), *self.num_ch_enc)
+        self.enc1, self.enc2, self.enc3, self.enc4, self.enc5 = (
+            conv3x3_relu(chans[i], chans[i + 1], self.strides[i], separable=bool(separable) and i > 0)
+            for i in range(5)
+        )
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if torch.jit.is_scripting():
-            return torch.nn.functional.relu(x, inplace=self.inplace)
-        return self._eager(x)
+    def features(self, x: torch.Tensor) -> list[torch.Tensor]:
+        """Return the five stage outputs for ``x``, finest first (unchecked: the calling ``forward`` checks ``x``)."""
+        f1 = self.enc1(x)
+        f2 = self.enc2(f1)
+        f3 = self.enc3(f2)
+        f4 = self.enc4(f3)
+        return [f1, f2, f3, f4, self.enc5(f4)]
 
-    @torch.jit.unused
-    def _eager(self, x: torch.Tensor) -> torch.Tensor:
-        if (x.dtype == torch.bfloat16 and x.device.type == "cpu"
-                and not (torch.is_grad_enabled() and x.requires_grad)
-                and not torch.jit.is_tracing() and not torch.onnx.is_in_onnx_export()):
-            out = x if self.inplace else x.clone()
-            out.view(torch.int16).clamp_min_(0)
-            return out
-        return torch.nn.functional.relu(x, inplace=self.inplace)
+    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
+        """Return the five feature maps of ``x`` (see Shape).
 
+        Raises:
+            ShapeError: if ``x`` is not (B, in_channels, H, W) float with H and W multiples of ``downsample``.
+        """
+        if not torch.jit.is_scripting():
+            self._check_input(x)
+        return self.features(x)
 
-def conv3x3_relu(in_channels: int, out_channels: int, stride: int) -> nn.Sequential:
-    """Return a 3×3 convolution (padding 1, the given stride) followed by ReLU."""
-    return nn.Sequential(
-        nn.Conv2d(in_channels, out_channels, kernel_size=3, stride=stride, padding=1),
-        ReLU(inplace=True),
-    )
+    def _check_input(self, x: torch.Tensor) -> None:
+        if checks_enabled():
+            check_model_input(x, self.enc1[0].in_channels, self.downsample, type(self).__name__)
 
 
 def upconv(in_channels: int, out_channels: int, factor: int) -> nn.ConvTranspose2d:

@@ -24,6 +24,7 @@ from torch import nn
 
 from fcndepth.device import cpu_has_fast_bf16
 from fcndepth.errors import ConfigError
+from fcndepth.speed.relu import swap_relu
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,12 @@ def _eval_copy(model: nn.Module) -> nn.Module:
     return copy.deepcopy(model).eval().requires_grad_(False)
 
 
+def _bf16_eval_copy(model: nn.Module) -> nn.Module:
+    # Eager and compiled bf16 run the bf16 ReLU that prepare_model gives inference (fcndepth.speed.relu);
+    # traced backends record torch's ReLU whatever the module.
+    return swap_relu(_eval_copy(model))
+
+
 def _eager_fp32(model: nn.Module, example: torch.Tensor, threads: int) -> Runner:
     m = _eval_copy(model)
     return Runner("eager_fp32", "fp32", lambda x: m(x), _identity)
@@ -93,13 +100,13 @@ def _bf16_channels_last(model: nn.Module, example: torch.Tensor, threads: int) -
     # Weights and activations stored in bf16: half the memory traffic of autocast, which keeps fp32 weights
     # and casts them on every call.
     _need_bf16()
-    m = _eval_copy(model).to(torch.bfloat16).to(memory_format=torch.channels_last)
+    m = _bf16_eval_copy(model).to(torch.bfloat16).to(memory_format=torch.channels_last)
     return Runner("bf16_channels_last", "bf16", lambda x: m(x), _channels_last_bf16)
 
 
 def _bf16_autocast_channels_last(model: nn.Module, example: torch.Tensor, threads: int) -> Runner:
     _need_bf16()
-    m = _eval_copy(model).to(memory_format=torch.channels_last)
+    m = _bf16_eval_copy(model).to(memory_format=torch.channels_last)
 
     def fn(x: torch.Tensor) -> torch.Tensor:
         with torch.autocast("cpu", dtype=torch.bfloat16):
@@ -148,9 +155,7 @@ def _onnxruntime_fp32(model: nn.Module, example: torch.Tensor, threads: int) -> 
 def _compiled(model: nn.Module, bf16: bool) -> Callable[[torch.Tensor], torch.Tensor]:
     if shutil.which("g++") is None and shutil.which("c++") is None:
         raise _UnavailableError("torch.compile (inductor) needs a C++ compiler; none found on PATH")
-    m = _eval_copy(model)
-    if bf16:
-        m = m.to(torch.bfloat16)
+    m = _bf16_eval_copy(model).to(torch.bfloat16) if bf16 else _eval_copy(model)
     m = m.to(memory_format=torch.channels_last)
     return torch.compile(m, dynamic=False)
 

@@ -34,12 +34,12 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from fcndepth.device import torch_threads
 from fcndepth.errors import ConfigError
 from fcndepth.eval.tables import write_tables
 from fcndepth.flow.middlebury import load_middlebury_pair
 from fcndepth.flow.registry import backend_config
 from fcndepth.flow.synthetic import rotation_flow, textured_image, translation_flow, warp_pair
+from fcndepth.speed.threads import torch_threads
 from fcndepth.tasks import output_dir
 
 log = logging.getLogger(__name__)

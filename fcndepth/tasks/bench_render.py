@@ -24,9 +24,9 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 
-from fcndepth.device import torch_threads
 from fcndepth.errors import ConfigError
 from fcndepth.eval.tables import to_markdown, write_tables
+from fcndepth.speed.threads import torch_threads
 from fcndepth.tasks import output_dir
 from fcndepth.virtual_city.config import GeneratorConfig
 from fcndepth.virtual_city.raycast import screen_rects

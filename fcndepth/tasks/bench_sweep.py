@@ -29,20 +29,19 @@ import numpy as np
 import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig
-from PIL import Image, ImageFilter
+from PIL import Image
 from torch.utils.data import Dataset, Subset
 
-from fcndepth.device import choose_precision, resolve_device
+from fcndepth.augment.reference import PerImage
 from fcndepth.errors import ConfigError
-from fcndepth.eval.sweep import Condition, parse_conditions, run_sweep
+from fcndepth.eval.sweep import Condition, SweepOutcome, SweptModel, parse_conditions, run_sweep
 from fcndepth.eval.tables import to_markdown, write_tables
+from fcndepth.eval_setup import EvalContext
 from fcndepth.io.png import read_rgb
 from fcndepth.tasks import output_dir
-from fcndepth.tasks.sweep import load_swept_model
+from fcndepth.tasks.sweep import swept_context, swept_model
 
 log = logging.getLogger(__name__)
-
-PerImage = Callable[[np.ndarray], np.ndarray]
 
 
 def reference_op(condition: Condition) -> PerImage:
@@ -51,30 +50,14 @@ def reference_op(condition: Condition) -> PerImage:
     Raises:
         ConfigError: for a corruption without a per-image reference here.
     """
+    from fcndepth.augment.reference import FRAME_ONLY, reference_for
     from fcndepth.augment.registry import build_corruption
 
     c = build_corruption(condition.corruption, severity=condition.severity, **dict(condition.params))
-    kind = type(c).__name__
-    if kind == "PairGaussianBlur":
-        radius = float(c.radius_px)
-        return lambda im: np.asarray(Image.fromarray(im).filter(ImageFilter.GaussianBlur(radius)))
-    if kind == "PairDarken":
-        gain, gamma = float(c.gain), float(c.gamma)
-        return lambda im: _to_uint8(gain * (im / 255.0) ** gamma)
-    if kind == "PairGamma":
-        gamma = float(c.gamma)
-        return lambda im: _to_uint8((im / 255.0) ** gamma)
-    if kind == "PairContrast":
-        factor = float(c.factor)
-
-        def contrast(im: np.ndarray) -> np.ndarray:
-            x = im / 255.0
-            mean = x.mean(axis=(0, 1), keepdims=True)
-            return _to_uint8((x - mean) * factor + mean)
-
-        return contrast
-    raise ConfigError(f"bench_sweep: no per-image reference for {condition.label!r} ({kind}); use Gaussian blur, "
-                      "darkening, gamma or contrast conditions")
+    if type(c) not in FRAME_ONLY:
+        raise ConfigError(f"bench_sweep: no per-image reference for {condition.label!r} ({type(c).__name__}); use "
+                          "Gaussian blur, darkening, gamma or contrast conditions")
+    return reference_for(c)[1]
 
 
 def _to_uint8(x: np.ndarray) -> np.ndarray:
@@ -141,58 +124,30 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     Raises:
         ConfigError: for a corruption without a per-image reference, or the sweep task's errors.
     """
-    from fcndepth.evaluation import LoadOnly, evaluate_model, evaluation_fields, make_loader
-    from fcndepth.flow.base import check_source_for
+    repeats, conditions = _check_options(cfg)
+    ctx = swept_context(cfg)
+    swept = swept_model(cfg, ctx)
+    n, n_cond = len(ctx.dataset), len(conditions)
+    print(f"bench_sweep: {swept.name} ({ctx.ckpt}), {n} frames × {n_cond} conditions, flow {ctx.flow_backend}, "
+          f"{ctx.precision} on {ctx.device}, {torch.get_num_threads()} torch threads")
+    outcome, sweep_s, kittic = _time_workflows(cfg, ctx, swept, conditions, repeats)
+    rows, agreement, caption = _tables(cfg, ctx, swept, conditions, repeats, outcome, sweep_s, kittic)
+    out = output_dir(cfg)
+    write_tables(out / "bench_sweep", rows, caption=caption)
+    write_tables(out / "bench_sweep_agreement", agreement, caption="δ1 / AbsRel of both workflows. " + caption)
+    print(to_markdown(rows, caption=caption))
+    print(to_markdown(agreement))
+    speedup = rows[0]["speedup"]
+    print(f"sweep speed-up over the KITTI-C workflow: {speedup:.1f}x")
+    return {"objective": speedup, "rows": rows, "agreement": agreement}
 
+
+def _tables(cfg: DictConfig, ctx: EvalContext, swept: SweptModel, conditions: list[Condition], repeats: int,
+            outcome: SweepOutcome, sweep_s: float,
+            kittic: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[str, Any]], str]:
+    """Return ``(the timing rows, the per-condition agreement rows, their caption)``."""
     t = cfg.task
-    repeats = int(t.get("repeats", 1))
-    if repeats < 1:
-        raise ConfigError(f"task.repeats: expected an integer >= 1, got {t.repeats}")
-    conditions, _ = parse_conditions(t.corruptions)
-    for c in conditions:
-        if c.corruption is not None:
-            reference_op(c)
-    device = resolve_device(cfg.device)
-    precision = choose_precision(t.precision, device)
-    source = instantiate(cfg.data)
-    source.prepare()
-    flow_backend = instantiate(cfg.flow)
-    check_source_for(flow_backend, source.provides, source.describe())
-    swept, _, ckpt = load_swept_model(cfg, device, precision)
-    dataset = source.dataset(t.split)
-    dataset = Subset(dataset, range(min(int(t.max_frames), len(dataset))))
-    n, n_cond = len(dataset), len(conditions)
-    print(f"bench_sweep: {swept.name} ({ckpt}), {n} frames × {n_cond} conditions, flow {flow_backend}, "
-          f"{precision} on {device}, {torch.get_num_threads()} torch threads")
-
-    # Both workflows read only what an evaluation needs: the sweep and the clean folder the frames (and the exact
-    # flow for flow=gt), the corrupted folders the ground truth beside their own PNGs.
-    fields = evaluation_fields(flow_backend)
-    ground_truth = LoadOnly(dataset, fields - {"frames"})
-    dataset = LoadOnly(dataset, fields)
-    loader = make_loader(dataset, int(t.batch_size), 0)
-    if t.get("warmup", True):
-        # One untimed batch through every condition: first calls (oneDNN kernels, cached filter matrices,
-        # allocator pools) then cost neither workflow, which share the model, flow backend and corruptions.
-        first = make_loader(Subset(dataset, range(min(int(t.batch_size), n))), int(t.batch_size), 0)
-        run_sweep([swept], conditions, first, lambda: instantiate(cfg.metrics), flow_backend, device, int(cfg.seed),
-                  precision, progress=False)
-
-    def evaluate(ds: Dataset) -> dict[str, float]:
-        return evaluate_model(swept.model, make_loader(ds, int(t.batch_size), 0), instantiate(cfg.metrics),
-                              flow_backend, swept.flow_norm, device, precision, progress=False)
-
-    # The workflows alternate (sweep, KITTI-C, sweep, ...) and each reports its fastest run: on a shared machine
-    # the speed drifts over a minute, which would skew the ratio of two timings taken one after the other.
-    sweep_runs, kittic_runs = [], []
-    for _ in range(repeats):
-        outcome = run_sweep([swept], conditions, loader, lambda: instantiate(cfg.metrics), flow_backend, device,
-                            int(cfg.seed), precision, progress=False)
-        sweep_runs.append(outcome.seconds)
-        with tempfile.TemporaryDirectory(prefix="kittic_", dir=output_dir(cfg)) as tmp:
-            kittic_runs.append(kittic_workflow(dataset, conditions, Path(tmp), evaluate, ground_truth))
-    sweep_s = min(sweep_runs)
-    kittic = min(kittic_runs, key=lambda k: k["write_seconds"] + k["eval_seconds"])
+    n, n_cond = len(ctx.dataset), len(conditions)
     kittic_s = kittic["write_seconds"] + kittic["eval_seconds"]
     evaluations = n * n_cond
     rows = [
@@ -209,15 +164,59 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         theirs = kittic["metrics"][c.label]
         agreement.append({"condition": c.label, "delta1_sweep": ours["delta1"], "delta1_kittic": theirs["delta1"],
                           "abs_rel_sweep": ours["abs_rel"], "abs_rel_kittic": theirs["abs_rel"]})
-    caption = (f"{swept.name} on {source.describe()}, split {t.split!r}, {n} frames × {n_cond} conditions (clean "
-               f"included), batch {t.batch_size}, flow {flow_backend} recomputed from the corrupted frames, "
-               f"{precision} on {device}, {torch.get_num_threads()} torch threads; fastest of {repeats} runs of each, "
-               "the workflows alternating. Timings exclude model loading and data preparation.")
-    out = output_dir(cfg)
-    write_tables(out / "bench_sweep", rows, caption=caption)
-    write_tables(out / "bench_sweep_agreement", agreement, caption="δ1 / AbsRel of both workflows. " + caption)
-    print(to_markdown(rows, caption=caption))
-    print(to_markdown(agreement))
-    speedup = kittic_s / sweep_s
-    print(f"sweep speed-up over the KITTI-C workflow: {speedup:.1f}x")
-    return {"objective": speedup, "rows": rows, "agreement": agreement}
+    caption = (f"{swept.name} on {ctx.source.describe()}, split {t.split!r}, {n} frames × {n_cond} conditions (clean "
+               f"included), batch {t.batch_size}, flow {ctx.flow_backend} recomputed from the corrupted frames, "
+               f"{ctx.precision} on {ctx.device}, {torch.get_num_threads()} torch threads; fastest of {repeats} runs "
+               "of each, the workflows alternating. Timings exclude model loading and data preparation.")
+    return rows, agreement, caption
+
+
+def _check_options(cfg: DictConfig) -> tuple[int, list[Condition]]:
+    """Return ``(task.repeats, the conditions)`` after checking that every corruption has a per-image reference."""
+    t = cfg.task
+    repeats = int(t.get("repeats", 1))
+    if repeats < 1:
+        raise ConfigError(f"task.repeats: expected an integer >= 1, got {t.repeats}")
+    conditions, _ = parse_conditions(t.corruptions)
+    for c in conditions:
+        if c.corruption is not None:
+            reference_op(c)
+    return repeats, conditions
+
+
+def _time_workflows(cfg: DictConfig, ctx: EvalContext, swept: SweptModel, conditions: list[Condition],
+                    repeats: int) -> tuple[SweepOutcome, float, dict[str, Any]]:
+    """Return ``(the last sweep's outcome, the fastest sweep's seconds, the fastest KITTI-C run)``."""
+    from fcndepth.evaluation import evaluate_model, make_loader
+
+    t = cfg.task
+    batch_size = int(t.batch_size)
+    # Both workflows read only what an evaluation needs: the sweep and the clean folder the frames (and the exact
+    # flow for flow=gt), the corrupted folders the ground truth beside their own PNGs.
+    ground_truth = ctx.items(ctx.fields - {"frames"})
+    dataset = ctx.items()
+    loader = make_loader(dataset, batch_size, 0)
+
+    def sweep(loader: Any) -> SweepOutcome:
+        return run_sweep([swept], conditions, loader, lambda: instantiate(cfg.metrics), ctx.flow_backend, ctx.device,
+                         int(cfg.seed), ctx.precision, progress=False)
+
+    if t.get("warmup", True):
+        # One untimed batch through every condition: first calls (oneDNN kernels, cached filter matrices,
+        # allocator pools) then cost neither workflow, which share the model, flow backend and corruptions.
+        sweep(make_loader(Subset(dataset, range(min(batch_size, len(dataset)))), batch_size, 0))
+
+    def evaluate(ds: Dataset) -> dict[str, float]:
+        return evaluate_model(swept.model, make_loader(ds, batch_size, 0), instantiate(cfg.metrics),
+                              ctx.flow_backend, swept.flow_norm, ctx.device, ctx.precision, progress=False)
+
+    # The workflows alternate (sweep, KITTI-C, sweep, ...) and each reports its fastest run: on a shared machine
+    # the speed drifts over a minute, which would skew the ratio of two timings taken one after the other.
+    sweep_runs, kittic_runs = [], []
+    for _ in range(repeats):
+        outcome = sweep(loader)
+        sweep_runs.append(outcome.seconds)
+        with tempfile.TemporaryDirectory(prefix="kittic_", dir=output_dir(cfg)) as tmp:
+            kittic_runs.append(kittic_workflow(dataset, conditions, Path(tmp), evaluate, ground_truth))
+    kittic = min(kittic_runs, key=lambda k: k["write_seconds"] + k["eval_seconds"])
+    return outcome, min(sweep_runs), kittic

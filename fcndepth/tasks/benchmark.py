@@ -10,27 +10,27 @@ from __future__ import annotations
 
 import logging
 import os
-from importlib.resources import files
 from typing import Any
 
 import torch
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 from torch.utils.data import default_collate
 from tqdm.auto import tqdm
 
 from fcndepth.checkpoint import build_flow_from_meta
-from fcndepth.device import torch_threads
 from fcndepth.errors import ConfigError
 from fcndepth.eval.tables import to_markdown
 from fcndepth.flow.normalize import FlowNormalization
 from fcndepth.inference import model_input
+from fcndepth.options import load, options
 from fcndepth.speed.backends import Runner, known_backends
 from fcndepth.speed.bench import COLUMNS, Variant, benchmark_cell, default_init
 from fcndepth.speed.flops import CONVENTION
 from fcndepth.speed.peaks import measure_peaks
 from fcndepth.speed.pipeline import STAGES, frame_to_tensor, synthetic_frames, time_pipeline
 from fcndepth.speed.report import machine_info, write_report
+from fcndepth.speed.threads import torch_threads
 from fcndepth.tasks import output_dir
 
 log = logging.getLogger(__name__)
@@ -41,8 +41,7 @@ PIPELINE_COLUMNS = ("variant", "resolution", "backend", "flow", *(f"{s}_ms" for 
 
 def model_names() -> list[str]:
     """Return the names of every yaml in the installed ``conf/model`` folder."""
-    folder = files("fcndepth.conf") / "model"
-    return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
+    return options("model")
 
 
 def build_variant_model(name: str) -> torch.nn.Module:
@@ -53,7 +52,7 @@ def build_variant_model(name: str) -> torch.nn.Module:
     """
     if name not in model_names():
         raise ConfigError(f"benchmark.variants: unknown model {name!r}; known: {', '.join(model_names())}")
-    return instantiate(OmegaConf.load(str(files("fcndepth.conf") / "model" / f"{name}.yaml")))
+    return instantiate(load("model", name))
 
 
 def _resolutions(cfg: DictConfig) -> list[tuple[int, int]]:

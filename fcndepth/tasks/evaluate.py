@@ -13,38 +13,32 @@ from __future__ import annotations
 
 import logging
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from fcndepth.checkpoint import load_checkpoint, load_model
-from fcndepth.device import choose_precision, resolve_device
+from fcndepth.checkpoint import load_checkpoint
 from fcndepth.errors import CheckpointError, ConfigError
 from fcndepth.eval.figures import qualitative_grid, training_curves
 from fcndepth.eval.groups import group_means
 from fcndepth.eval.metrics import METRIC_NAMES
 from fcndepth.eval.report import write_report
 from fcndepth.eval.tables import to_csv
+from fcndepth.eval_setup import EvalContext, evaluation_context
 from fcndepth.evaluation import (
     ExampleCollector,
-    LoadOnly,
     ObstaclePass,
-    check_data_for_inputs,
     evaluate_model,
     evaluate_references,
-    evaluation_fields,
-    make_loader,
     obstacle_settings,
     reference_models,
 )
-from fcndepth.flow.base import check_source_for
-from fcndepth.flow.normalize import FlowNormalization
-from fcndepth.inference import prepare_model
 from fcndepth.io.atomic import write_json_atomic, write_text_atomic
 from fcndepth.tasks import output_dir
-from fcndepth.tasks.real_frames import evaluate_real_frames
+from fcndepth.tasks.real_frames import RealFrameResults, evaluate_real_frames
 
 log = logging.getLogger(__name__)
 
@@ -82,72 +76,89 @@ def evaluate_checkpoint(
             to a flow model.
     """
     t0 = time.perf_counter()
+    ctx = _setup(cfg, ckpt)
+    evaluation = _evaluate_split(cfg, ctx)
+    real = evaluate_real_frames(cfg, ctx.model, ctx.meta, ctx.flow_backend, ctx.device, ctx.precision, out,
+                                bool(cfg.task.progress))
+    summary, report, obstacle_summaries = _write_outputs(cfg, ctx, evaluation, real, out, training, t0)
+    _print_results(evaluation.results, real, obstacle_summaries, report)
+    return {**summary, "report": str(report), "objective": evaluation.results[ctx.name]["delta1"]}
+
+
+@dataclass
+class SplitEvaluation:
+    """What :func:`_evaluate_split` returns: the model's and the references' metrics on the split, their
+    per-image records, the model's evaluator (its protocol and counts), the kept examples and obstacle scores."""
+
+    results: dict[str, dict[str, float]]
+    records: list[dict[str, Any]]
+    evaluator: Any
+    examples: ExampleCollector
+    obstacles: ObstaclePass | None
+    references: list[str]
+
+
+def _setup(cfg: DictConfig, ckpt: Path) -> EvalContext:
+    """Return the evaluation context of ``ckpt`` on ``task.split`` (warning where the resolutions differ)."""
     opts = cfg.task
-    device = resolve_device(cfg.device)
-    model, meta = load_model(ckpt, device)
-    precision = choose_precision(str(opts.precision), device)
-    model = prepare_model(model, device, precision)
-    name = str(meta["model_name"])
-    source = instantiate(cfg.data)
-    folder = source.prepare()
-    split = str(opts.split)
-    if split not in source.splits:
-        raise ConfigError(f"task.split: {source.describe()} has no split {split!r}; splits: {list(source.splits)}")
-    dataset = source.dataset(split)
-    flow_backend = None
-    if meta["inputs"] == "image+flow":
-        flow_backend = instantiate(cfg.flow)
-        try:
-            check_source_for(flow_backend, source.provides, source.describe())
-        except ConfigError as exc:
-            raise CheckpointError(f"checkpoint {ckpt} ({name}) cannot be evaluated on this data: {exc}") from exc
-        # Outside the wrapping: this reads the first items, and a corrupt or wrong-size file among them is a
-        # DataError naming it (as in predict and train), not a fault of the checkpoint (issue 16, item 9).
-        check_data_for_inputs(dataset, meta["inputs"], source.describe())
-        if meta["flow"].get("_target_") != OmegaConf.select(cfg, "flow._target_"):
-            log.warning("checkpoint %s was trained with flow %s; evaluating with %s", ckpt,
-                        meta["flow"].get("_target_"), cfg.flow.get("_target_"))
+    ctx = evaluation_context(cfg, ckpt, split=str(opts.split), precision=str(opts.precision), flow="model")
+    meta, source = ctx.meta, ctx.source
     if (meta["height"], meta["width"]) != (source.height, source.width):
         log.warning("checkpoint %s was trained at %dx%d; the data comes at %dx%d", ckpt, meta["height"],
                     meta["width"], source.height, source.width)
-    print(f"evaluating {name} ({ckpt}) on {source.describe()}, split {split}, {len(dataset)} frames, "
-          f"{precision} on {device}")
-    flow_norm = FlowNormalization.from_dict(meta["flow_input"])
-    obstacles = ObstaclePass.for_dataset(dataset, obstacle_settings(cfg), source.describe())
+    print(f"evaluating {ctx.name} ({ckpt}) on {source.describe()}, split {ctx.split}, {len(ctx.dataset)} frames, "
+          f"{ctx.precision} on {ctx.device}")
+    return ctx
+
+
+def _evaluate_split(cfg: DictConfig, ctx: EvalContext) -> SplitEvaluation:
+    """Return the model's and the reference baselines' results on the context's split."""
+    opts, name = cfg.task, ctx.name
+    obstacles = ObstaclePass.for_dataset(ctx.dataset, obstacle_settings(cfg), ctx.source.describe())
     # Only what the evaluation reads: no class map, no exact flow unless flow=gt (the maps obstacles need).
-    fields = evaluation_fields(flow_backend) | (obstacles.fields if obstacles is not None else frozenset())
-    loader = make_loader(LoadOnly(dataset, fields), int(opts.batch_size), int(opts.num_workers))
+    loader = ctx.loader(int(opts.batch_size), int(opts.num_workers),
+                        obstacles.fields if obstacles is not None else frozenset())
     evaluator = instantiate(cfg.metrics)
     n_examples = int(opts.num_examples)
-    examples = ExampleCollector(n_examples, stride=max(1, len(dataset) // max(1, n_examples)))
-    results: dict[str, dict[str, float]] = {}
-    records: list[dict[str, Any]] = []
+    examples = ExampleCollector(n_examples, stride=max(1, len(ctx.dataset) // max(1, n_examples)))
     hook = obstacles.hook(name, examples) if obstacles is not None else examples
-    results[name] = evaluate_model(model, loader, evaluator, flow_backend, flow_norm, device, precision,
-                                   on_batch=hook, desc=f"evaluate {name}", progress=bool(opts.progress))
-    records += [{"model": name, **r} for r in evaluator.records]
+    results = {name: evaluate_model(ctx.model, loader, evaluator, ctx.flow_backend, ctx.flow_norm, ctx.device,
+                                    ctx.precision, on_batch=hook, desc=f"evaluate {name}",
+                                    progress=bool(opts.progress))}
+    records = [{"model": name, **r} for r in evaluator.records]
     ref_names = [r for r in opts.references if r != name]
-    fit_set = source.dataset("train") if "train" in source.splits else None
-    refs = reference_models(cfg, ref_names, fit_set, device, opts.reference_fit_frames)
-    ref_results, ref_records = evaluate_references(refs, loader, lambda: instantiate(cfg.metrics), flow_norm, device,
-                                                   progress=bool(opts.progress),
+    fit_set = ctx.source.dataset("train") if "train" in ctx.source.splits else None
+    refs = reference_models(cfg, ref_names, fit_set, ctx.device, opts.reference_fit_frames)
+    ref_results, ref_records = evaluate_references(refs, loader, lambda: instantiate(cfg.metrics), ctx.flow_norm,
+                                                   ctx.device, progress=bool(opts.progress),
                                                    on_batch_for=obstacles.hook if obstacles is not None else None)
-    results.update(ref_results)
-    records += ref_records
+    return SplitEvaluation({**results, **ref_results}, records + ref_records, evaluator, examples, obstacles,
+                           list(refs))
+
+
+def _write_outputs(cfg: DictConfig, ctx: EvalContext, evaluation: SplitEvaluation, real: RealFrameResults | None,
+                   out: Path, training: dict[str, Any] | None,
+                   t0: float) -> tuple[dict[str, Any], Path, list[tuple[str, dict[str, dict[str, float]]]]]:
+    """Write the figures, obstacle tables, report, ``records.csv`` and ``metrics.json``.
+
+    Returns ``(the metrics.json summary, the report's path, [(heading, obstacle summaries)] to print)``; the
+    summary's ``seconds`` run from ``t0``, the evaluation's start.
+    """
+    name, meta, ckpt, evaluator = ctx.name, ctx.meta, ctx.ckpt, evaluation.evaluator
+    results, records = evaluation.results, list(evaluation.records)
     facts = {
         "checkpoint": str(ckpt),
         "model": f"{name} (inputs {meta['inputs']}, {meta.get('epoch', 0)} epochs, config {meta['config_hash']})",
-        "data": source.describe(),
-        "data folder": str(folder),
-        "split": split,
+        "data": ctx.source.describe(),
+        "data folder": str(ctx.folder),
+        "split": ctx.split,
         "n_images": evaluator.n_images,
         "n_images_dbe": evaluator.n_boundary_images,
-        "flow": repr(flow_backend) if flow_backend is not None else None,
-        "precision": f"{precision} on {device}",
+        "flow": repr(ctx.flow_backend) if ctx.flow_backend is not None else None,
+        "precision": f"{ctx.precision} on {ctx.device}",
     }
-    figures = _figures(out, examples, meta, ckpt, name)
-    by_kind = _by_kind(dataset, records, evaluator)
-    real = evaluate_real_frames(cfg, model, meta, flow_backend, device, precision, out, bool(opts.progress))
+    figures = _figures(out, evaluation.examples, meta, ckpt, name)
+    by_kind = _by_kind(ctx.dataset, records, evaluator)
     extra = {}
     if by_kind:
         extra["by_kind"] = ("Car and drone sequences", by_kind, f"Table: the results above split by trajectory kind "
@@ -158,10 +169,12 @@ def evaluate_checkpoint(
         if real.figure is not None:
             figures["Qualitative results on real frames (RGB / prediction / LiDAR / error)"] = real.figure
     sections = []
+    obstacles = evaluation.obstacles
     obstacle_passes = [("results_obstacles", "obstacles.png", "Obstacles", obstacles.results if obstacles else None),
                        ("results_real_obstacles", "obstacles_real.png", "Obstacles on real frames",
                         real.obstacles if real is not None else None)]
     obstacle_summaries = {}
+    printed = []
     for stem, figure_name, heading, found in obstacle_passes:
         if found is not None:
             figure = out / "figures" / figure_name
@@ -169,13 +182,13 @@ def evaluate_checkpoint(
             sections.append((heading, text))
             figures[f"{heading}: object distance and alarms"] = figure
             obstacle_summaries[stem] = found.summaries()
-            _print_obstacles(heading, obstacle_summaries[stem])
-    report = write_report(out, f"{name} on {source.describe()}", results, evaluator.describe(), facts,
-                          list(refs), figures, training, extra_tables=extra, sections=sections)
+            printed.append((heading, obstacle_summaries[stem]))
+    report = write_report(out, f"{name} on {ctx.source.describe()}", results, evaluator.describe(), facts,
+                          evaluation.references, figures, training, extra_tables=extra, sections=sections)
     columns = ["model", "split", "name", "n_pixels", "n_edge_px", "scale", *METRIC_NAMES]
-    write_text_atomic(out / "records.csv", to_csv([{"split": split, **r} for r in records], columns))
-    summary = {"model": name, "checkpoint": str(ckpt), "split": split, "protocol": evaluator.protocol(),
-               "metrics": results, "columns": list(results), "references": list(refs), "facts": facts,
+    write_text_atomic(out / "records.csv", to_csv([{"split": ctx.split, **r} for r in records], columns))
+    summary = {"model": name, "checkpoint": str(ckpt), "split": ctx.split, "protocol": evaluator.protocol(),
+               "metrics": results, "columns": list(results), "references": evaluation.references, "facts": facts,
                "seconds": time.perf_counter() - t0}
     if by_kind:
         summary["by_kind"] = by_kind
@@ -188,12 +201,7 @@ def evaluate_checkpoint(
             summary["real"]["obstacles"] = {"metrics": obstacle_summaries["results_real_obstacles"],
                                             "caption": real.obstacles.caption}
     write_json_atomic(out / "metrics.json", summary)
-    _print_table(results)
-    if real is not None:
-        print("real frames:")
-        _print_table(real.results)
-    print(f"report: {report}")
-    return {**summary, "report": str(report), "objective": results[name]["delta1"]}
+    return summary, report, printed
 
 
 def _by_kind(dataset: Any, records: list[dict[str, Any]], evaluator: Any) -> dict[str, dict[str, float]]:
@@ -239,6 +247,18 @@ def _full_history(ckpt: Path, meta: dict[str, Any]) -> dict[str, Any]:
         if state["meta"].get("config_hash") == meta["config_hash"]:
             history = state.get("history") or history
     return history
+
+
+def _print_results(results: dict[str, dict[str, float]], real: RealFrameResults | None,
+                   obstacles: list[tuple[str, dict[str, dict[str, float]]]], report: Path) -> None:
+    """Print the obstacle summaries, the metric tables (split, then real frames) and the report's path."""
+    for heading, summaries in obstacles:
+        _print_obstacles(heading, summaries)
+    _print_table(results)
+    if real is not None:
+        print("real frames:")
+        _print_table(real.results)
+    print(f"report: {report}")
 
 
 def _print_obstacles(heading: str, summaries: dict[str, dict[str, float]]) -> None:

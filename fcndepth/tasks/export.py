@@ -24,7 +24,7 @@ import torch
 from omegaconf import DictConfig
 
 from fcndepth.checkpoint import load_model
-from fcndepth.device import cpu_has_fast_bf16, torch_threads
+from fcndepth.device import cpu_has_fast_bf16
 from fcndepth.errors import ConfigError, DataError
 from fcndepth.eval.tables import to_markdown
 from fcndepth.io.atomic import write_json_atomic
@@ -38,6 +38,7 @@ from fcndepth.speed.export import (
     onnx_session,
     run_onnx,
 )
+from fcndepth.speed.threads import torch_threads
 from fcndepth.tasks import output_dir
 
 log = logging.getLogger(__name__)

@@ -30,20 +30,18 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
-from torch.utils.data import Dataset, Subset
+from torch.utils.data import Dataset
 
-from fcndepth.checkpoint import build_flow_from_meta, load_model
+from fcndepth.checkpoint import build_flow_from_meta
 from fcndepth.data.fit import FrameFit
 from fcndepth.data.kitti_object import KittiObjectDataset
 from fcndepth.depth_outputs import check_colormap, colour_bar, contact_sheet, depth_norm
-from fcndepth.device import choose_precision, resolve_device
 from fcndepth.errors import CheckpointError, ConfigError, ShapeError
 from fcndepth.eval.obstacles import ObstacleRegion
 from fcndepth.eval.tables import to_csv, to_markdown
+from fcndepth.eval_setup import evaluation_context
 from fcndepth.evaluation import check_data_for_inputs, make_loader, obstacle_settings
 from fcndepth.flow.base import check_source_for
-from fcndepth.flow.normalize import FlowNormalization
-from fcndepth.inference import prepare_model
 from fcndepth.io.atomic import write_json_atomic, write_text_atomic
 from fcndepth.io.png import write_rgb
 from fcndepth.obstacle_truth import base_dataset, obstacle_truths
@@ -65,24 +63,6 @@ log = logging.getLogger(__name__)
 FLOW_FROM = ("auto", "checkpoint", "config")
 RESOLUTION_MODES = ("checkpoint", "data", "error")
 ITEM_KEYS = ("image_t", "image_prev", "K", "has_prev", "name")
-
-
-def resolve_split(source: Any, split: str | None) -> str:
-    """Return the split to predict: ``split`` if given, else ``"test"`` where present, else the source's only split.
-
-    Raises:
-        ConfigError: for a split the source lacks, or no split given for a source with several but no ``test``.
-    """
-    splits = tuple(source.splits)
-    if split is not None:
-        if split not in splits:
-            raise ConfigError(f"task.split: {source.describe()} has no split {split!r}; splits: {list(splits)}")
-        return str(split)
-    if "test" in splits:
-        return "test"
-    if len(splits) == 1:
-        return splits[0]
-    raise ConfigError(f"task.split: {source.describe()} has several splits {list(splits)} and no 'test'; choose one")
 
 
 def command_line_overrides() -> list[str]:
@@ -210,20 +190,16 @@ def _flow_backend(cfg: DictConfig, meta: dict[str, Any], source: Any, dataset: D
 
 def build_context(cfg: DictConfig, opts: PredictOptions) -> PredictContext:
     """Load the checkpoint, the data and its fit, the flow backend, colours and obstacle settings."""
-    ckpt, task = Path(cfg.ckpt), cfg.task
-    device = resolve_device(cfg.device)
-    model, meta = load_model(ckpt, device)
-    precision = choose_precision(str(task.precision), device)
-    model = prepare_model(model, device, precision)
-    source = instantiate(cfg.data)
-    split = resolve_split(source, task.split)
-    dataset = source.dataset(split)
-    if opts.max_frames is not None:
-        dataset = Subset(dataset, range(min(len(dataset), opts.max_frames)))
+    task = cfg.task
+    # No source.prepare(): each source's dataset checks its own files (and renders a virtual city only where
+    # auto_prepare says so). The flow backend is predict's own: the checkpoint's or cfg.flow (task.flow_from).
+    ev = evaluation_context(cfg, Path(cfg.ckpt), split=task.split, precision=str(task.precision), flow="none",
+                            prepare=False, max_frames=opts.max_frames)
+    meta, source = ev.meta, ev.source
     data_hw, model_hw = (int(source.height), int(source.width)), (int(meta["height"]), int(meta["width"]))
-    dataset, run_hw = fit_resolution(dataset, data_hw, model_hw, str(task.resolution), ckpt)
+    dataset, run_hw = fit_resolution(ev.dataset, data_hw, model_hw, str(task.resolution), ev.ckpt)
     dataset = PredictionItems(dataset)
-    flow_backend, flow_text = _flow_backend(cfg, meta, source, dataset, ckpt, run_hw != data_hw)
+    flow_backend, flow_text = _flow_backend(cfg, meta, source, dataset, ev.ckpt, run_hw != data_hw)
     max_m = opts.colour_max_depth_m or getattr(source, "max_depth_m", None) or meta["max_depth_m"]
     norm = depth_norm(opts.colour_min_depth_m, float(max_m), str(task.colour_scale))
     settings = obstacle_settings(cfg)
@@ -233,13 +209,10 @@ def build_context(cfg: DictConfig, opts: PredictOptions) -> PredictContext:
     # class and instance maps, which prediction items leave out.
     kitti = isinstance(base, KittiObjectDataset) and truths is not None
     return PredictContext(
-        name=str(meta["model_name"]), ckpt=ckpt, meta=meta, model=model, device=device, precision=precision,
-        source=source, split=split, dataset=dataset, data_hw=data_hw, run_hw=run_hw, flow_backend=flow_backend,
-        flow_text=flow_text, flow_norm=FlowNormalization.from_dict(meta["flow_input"]), norm=norm,
-        cmap=check_colormap(str(task.colormap)), region=ObstacleRegion(**OmegaConf.to_container(task.obstacle,
-                                                                                              resolve=True)),
-        settings=settings, truths=truths if kitti else None,
-        label_index={s: i for i, s in enumerate(base.stems)} if kitti else {},
+        **{**vars(ev), "dataset": dataset, "flow_backend": flow_backend}, data_hw=data_hw, run_hw=run_hw,
+        flow_text=flow_text, norm=norm, cmap=check_colormap(str(task.colormap)),
+        region=ObstacleRegion(**OmegaConf.to_container(task.obstacle, resolve=True)), settings=settings,
+        truths=truths if kitti else None, label_index={s: i for i, s in enumerate(base.stems)} if kitti else {},
         fps=video_fps(opts.fps, source))
 
 
@@ -267,13 +240,34 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     ctx = build_context(cfg, opts)
     print(f"predicting {ctx.name} ({ctx.ckpt}) on {ctx.source.describe()}, split {ctx.split}, {len(ctx.dataset)} "
           f"frames at {ctx.run_hw[0]}x{ctx.run_hw[1]}, flow {ctx.flow_text}, {ctx.precision} on {ctx.device}")
+    rows, objects, sheet, t_model = _predict(ctx, opts, out, stale)
+    summary = _write_outputs(ctx, cfg, opts, out, rows, objects, sheet, t0, t_model)
+    print(to_markdown(rows[:10], ["name", "min_depth_m", "median_depth_m", "max_depth_m", "nearest_obstacle_m"],
+                      digits=2, caption=f"first {min(10, len(rows))} of {len(rows)} frames; all in "
+                                        f"{out / 'predictions.csv'}"))
+    print(f"predicted {len(rows)} frames in {summary['seconds']:.1f} s; outputs in {out}")
+    return {**summary, "rows": rows}
+
+
+def _predict(ctx: PredictContext, opts: PredictOptions, out: Path,
+             stale: list[Path]) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[tuple], float]:
+    """Read every frame first (names, truth), then clear ``stale`` and predict and write each frame's files.
+
+    Returns ``(CSV rows, object rows, preview sheet, model seconds)`` (:func:`fcndepth.predict_frames.predict_frames`).
+    """
     loader = make_loader(ctx.dataset, opts.batch_size, opts.num_workers)
     names, checked = check_frames(loader, ctx.truths, opts.progress)
     stems = output_stems(names)
     clear_outputs(stale)
     video = mp4_writer(out / VIDEO_NAME, ctx.fps) if opts.video else contextlib.nullcontext()
     with video as frames:
-        rows, objects, sheet, t_model = predict_frames(ctx, opts, checked or loader, stems, out, frames)
+        return predict_frames(ctx, opts, checked or loader, stems, out, frames)
+
+
+def _write_outputs(ctx: PredictContext, cfg: DictConfig, opts: PredictOptions, out: Path, rows: list[dict[str, Any]],
+                   objects: list[dict[str, Any]], sheet: list[tuple], t0: float, t_model: float) -> dict[str, Any]:
+    """Write ``predictions.csv``, ``objects.csv``, ``preview.png`` and ``predict.json``; return the summary (its
+    ``seconds`` counted from ``t0``, the task's start, to ``predict.json``)."""
     write_text_atomic(out / "predictions.csv", to_csv(rows, csv_columns(rows)))
     if ctx.truths is not None:
         write_text_atomic(out / "objects.csv", to_csv(objects, OBJECT_COLUMNS))
@@ -281,14 +275,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if sheet:
         preview = out / "preview.png"
         write_rgb(preview, contact_sheet(sheet, colour_bar(2 * sheet[0][0].shape[1], ctx.norm, ctx.cmap)))
-    seconds = time.perf_counter() - t0
-    summary = _summary(ctx, cfg, opts, rows, objects, preview, seconds, t_model)
+    summary = _summary(ctx, cfg, opts, rows, objects, preview, time.perf_counter() - t0, t_model)
     write_json_atomic(out / "predict.json", summary)
-    print(to_markdown(rows[:10], ["name", "min_depth_m", "median_depth_m", "max_depth_m", "nearest_obstacle_m"],
-                      digits=2, caption=f"first {min(10, len(rows))} of {len(rows)} frames; all in "
-                                        f"{out / 'predictions.csv'}"))
-    print(f"predicted {len(rows)} frames in {seconds:.1f} s; outputs in {out}")
-    return {**summary, "rows": rows}
+    return summary
 
 
 def _summary(ctx: PredictContext, cfg: DictConfig, opts: PredictOptions, rows: list[dict[str, Any]],

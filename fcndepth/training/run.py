@@ -8,59 +8,25 @@ from __future__ import annotations
 
 import logging
 import time
-from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
 import torch
-from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf, open_dict
+from omegaconf import DictConfig, OmegaConf
 
 from fcndepth.checkpoint import config_hash, save_checkpoint
 from fcndepth.device import resolve_device
 from fcndepth.errors import ConfigError
 from fcndepth.flow.base import check_source_for
 from fcndepth.io.atomic import write_json_atomic
+from fcndepth.options import chosen
 from fcndepth.run_folder import output_dir
 from fcndepth.training.distributed import DistInfo, barrier, init_distributed, process_device
 from fcndepth.training.rng import seed_everything
 from fcndepth.training.trainer import Trainer
 
 log = logging.getLogger(__name__)
-
-
-def group_choice(cfg: DictConfig, group: str) -> str:
-    """Return the option chosen for config ``group`` (``model=fcn_flow`` -> ``fcn_flow``).
-
-    Read from Hydra's runtime choices inside the app. Under the compose API (tests, notebooks) there are
-    none: the option is the ``conf/<group>`` yaml whose resolved content equals ``cfg[group]``, else the
-    node's ``_target_`` class name.
-    """
-    try:
-        choice = HydraConfig.get().runtime.choices.get(group)
-        if choice:
-            return str(choice)
-    except ValueError:
-        pass
-    node = cfg.get(group)
-    if not isinstance(node, DictConfig):
-        return group
-    ours = OmegaConf.to_container(node, resolve=True)
-    folder = files("fcndepth.conf") / group
-    for path in sorted((p for p in folder.iterdir() if p.name.endswith(".yaml")), key=lambda p: p.name):
-        candidate = OmegaConf.create(path.read_text(encoding="utf-8"))
-        candidate.pop("defaults", None)
-        full = cfg.copy()
-        with open_dict(full):
-            full[group] = candidate
-        try:
-            if OmegaConf.to_container(full[group], resolve=True) == ours:
-                return path.name[: -len(".yaml")]
-        except Exception:  # a yaml that does not resolve in this config is not the one chosen
-            continue
-    target = node.get("_target_")
-    return str(target).rsplit(".", 1)[-1] if target else group
 
 
 def run_meta(cfg: DictConfig, model: torch.nn.Module, source: Any) -> dict[str, Any]:
@@ -74,7 +40,8 @@ def run_meta(cfg: DictConfig, model: torch.nn.Module, source: Any) -> dict[str, 
         "min_depth_m": float(model.min_depth_m),
         "max_depth_m": float(model.max_depth_m),
         "config_hash": config_hash(cfg),
-        "model_name": group_choice(cfg, "model"),
+        "model_name": chosen(cfg, "model"),
+        "choices": OmegaConf.to_container(cfg.choices, resolve=True),
         "data": source.describe(),
         # A flow model trained on motionless pairs also predicts from a single frame (image_prev = image_t).
         "single_frames": model.inputs == "image" or float(OmegaConf.select(cfg, "trainer.static_pair_prob",

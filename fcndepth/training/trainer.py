@@ -28,7 +28,7 @@ from fcndepth.device import autocast, choose_precision
 from fcndepth.errors import CheckpointError, ConfigError, DataError
 from fcndepth.evaluation import check_data_for_inputs, evaluate_model, make_loader, to_device
 from fcndepth.flow.normalize import FlowNormalization
-from fcndepth.inference import FlowBackend, batch_intrinsics, model_input
+from fcndepth.inference import FlowBackend, apply_precision, batch_intrinsics, model_input
 from fcndepth.io.atomic import write_json_atomic
 from fcndepth.training.distributed import DistInfo, mean_over_processes
 from fcndepth.training.epoch_totals import EpochTotals
@@ -102,9 +102,8 @@ class Trainer:
         self.dist = dist_info or DistInfo()
         self.device = torch.device(device)
         self.precision = choose_precision(settings.precision, self.device)
-        self.model = model.to(self.device)
-        if self.precision == "bf16":
-            self.model = self.model.to(memory_format=torch.channels_last)
+        # Validation runs bf16 without gradients: the same layout and ReLU as prepare_model gives inference.
+        self.model = apply_precision(model.to(self.device), self.device, self.precision)
         self.inputs = model.inputs
         self.loss_fn = loss_fn
         self.flow_backend = flow_backend

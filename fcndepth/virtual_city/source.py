@@ -21,9 +21,9 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from fcndepth.device import torch_threads
 from fcndepth.errors import ConfigError, DataError
 from fcndepth.io.atomic import file_lock, read_json, write_json_atomic
+from fcndepth.speed.threads import torch_threads
 from fcndepth.virtual_city.config import GeneratorConfig
 from fcndepth.virtual_city.contact_sheet import write_contact_sheet
 from fcndepth.virtual_city.dataset import FITS, VirtualCityDataset

@@ -1,4 +1,8 @@
-"""Blur ops against Pillow and scipy.ndimage on real image crops; gradients, batches, modules, errors."""
+"""Blur ops against Pillow and scipy.ndimage on real image crops; gradients, batches, modules, errors.
+
+The tests against scipy run on every ``device`` (tests/augment/conftest.py): the CPU with its OpenCV engine, the
+CPU on the plain torch path, and CUDA where there is one.
+"""
 
 from __future__ import annotations
 
@@ -8,8 +12,9 @@ import scipy.ndimage as ndi
 import torch
 from PIL import Image, ImageFilter
 
+from fcndepth.augment._cpu.blur import gaussian_blur_eligible
+from fcndepth.augment._cpu.planes import TILE_AREA, kernel_tiles
 from fcndepth.augment.blur import (
-    OPENCV_EXACT_BELOW_PX,
     DefocusBlur,
     GaussianBlur,
     MotionBlur,
@@ -27,25 +32,26 @@ from tests.augment.conftest import to_numpy
 
 class TestGaussianBlur:
     @pytest.mark.parametrize("radius", [0.5, 1.0, 2.0, 2.9])
-    def test_matches_scipy_exactly_below_3px(self, images, radius):
+    def test_matches_scipy_exactly_below_3px(self, images, radius, device):
         # scipy's gaussian_filter samples the same kernel (truncate 4): agreement to float32 rounding.
         assert decimation_step(radius) == 1
-        out = to_numpy(gaussian_blur(images, radius))
+        out = to_numpy(gaussian_blur(images.to(device), radius))
         ref = ndi.gaussian_filter(to_numpy(images), (0, radius, radius, 0), mode="nearest", truncate=4.0)
         assert np.abs(out - ref).max() < 1e-5
 
     @pytest.mark.parametrize("radius", [3.0, 4.0, 6.0, 10.0, 17.0])
     @pytest.mark.parametrize("grad", [False, True])
-    def test_reduced_resolution_within_tolerance(self, images, radius, grad):
+    def test_reduced_resolution_within_tolerance(self, images, radius, grad, device):
         # Stated tolerance of the reduced-resolution path against the exact blur: max 1.5/255, mean 0.1/255.
-        # With a gradient (or from OPENCV_EXACT_BELOW_PX without one) the reduced-resolution path runs.
+        # It runs with a gradient, off the CPU, and on the CPU from OPENCV_EXACT_BELOW_PX.
         assert decimation_step(radius) > 1
-        out = to_numpy(gaussian_blur(images.clone().requires_grad_(grad), radius).detach())
+        x = images.to(device).clone().requires_grad_(grad)
+        out = to_numpy(gaussian_blur(x, radius).detach())
         ref = ndi.gaussian_filter(to_numpy(images), (0, radius, radius, 0), mode="nearest", truncate=4.0)
         err = np.abs(out - ref)
         assert err.max() <= 1.5 / 255 and err.mean() <= 0.1 / 255
-        if not grad and radius < OPENCV_EXACT_BELOW_PX:
-            assert err.max() < 1e-5  # the CPU path without autograd is exact there
+        if gaussian_blur_eligible(x, radius):
+            assert err.max() < 1e-5  # the CPU engine (OpenCV) is exact there
 
     @pytest.mark.parametrize("border", ["replicate", "reflect"])
     def test_opencv_path_is_exact_in_float64(self, images, border):
@@ -124,9 +130,9 @@ class TestGaussianBlur:
 
 class TestMotionBlur:
     @pytest.mark.parametrize(("length", "angle"), [(5, 0.0), (9, 30.0), (15, -45.0), (31, 12.0), (21, 90.0)])
-    def test_matches_scipy_correlate(self, images, length, angle):
+    def test_matches_scipy_correlate(self, images, length, angle, device):
         kernel = motion_kernel(length, angle, torch.float64, torch.device("cpu")).numpy()
-        out = to_numpy(motion_blur(images, length, angle))
+        out = to_numpy(motion_blur(images.to(device), length, angle))
         ref = ndi.correlate(to_numpy(images), kernel[None, :, :, None], mode="nearest")
         assert np.abs(out - ref).max() < 1e-5
 
@@ -155,9 +161,9 @@ class TestDefocusBlur:
 
     @pytest.mark.parametrize(("radius", "alias"), [(3.0, 0.1), (6.0, 0.5), (10.0, 0.5), (2.5, 1.0), (4.0, 0.0),
                                                    (8.0, 0.0)])
-    def test_matches_scipy_correlate(self, images, radius, alias):
+    def test_matches_scipy_correlate(self, images, radius, alias, device):
         kernel = disk_kernel(radius, alias, torch.float64, torch.device("cpu")).numpy()
-        out = to_numpy(defocus_blur(images, radius, alias))
+        out = to_numpy(defocus_blur(images.to(device), radius, alias))
         ref = ndi.correlate(to_numpy(images), kernel[None, :, :, None], mode="nearest")
         assert np.abs(out - ref).max() < 1e-5
 
@@ -205,8 +211,6 @@ class TestOpenCVPlanes:
 
     @pytest.mark.parametrize("kernel", ["motion", "disk"])
     def test_tiles_cover_every_tap(self, kernel):
-        from fcndepth.augment.planes import TILE_AREA, kernel_tiles
-
         if kernel == "motion":
             k = motion_kernel(31, 12.0, torch.float64, torch.device("cpu")).numpy()
         else:
@@ -220,8 +224,6 @@ class TestOpenCVPlanes:
         assert np.array_equal(rebuilt, k)
 
     def test_tiles_are_few(self):
-        from fcndepth.augment.planes import kernel_tiles
-
         # A dense 13 x 14 block: two strips of 9 rows x 14 columns (126 taps each); 11 x 11 squares need four.
         assert len(kernel_tiles(np.ones((13, 14)))) == 2
         # A single tap anywhere: one 1 x 1 tile at that offset.

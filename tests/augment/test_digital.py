@@ -1,4 +1,7 @@
-"""JPEG against Pillow at the same quality, pixelation against Pillow's BOX resizing (ImageNet-C)."""
+"""JPEG against Pillow at the same quality, pixelation against Pillow's BOX resizing (ImageNet-C).
+
+The tests against Pillow run on every ``device`` (tests/augment/conftest.py).
+"""
 
 from __future__ import annotations
 
@@ -22,14 +25,14 @@ def _pillow_jpeg(frame: np.ndarray, quality: int) -> np.ndarray:
 
 class TestJpeg:
     @pytest.mark.parametrize("quality", [7, 15, 25, 75])
-    def test_matches_pillow(self, frames_uint8, images, quality):
+    @pytest.mark.parametrize("grad", [False, True])
+    def test_matches_pillow(self, frames_uint8, images, quality, grad, device):
         # Stated tolerance: mean |ours - Pillow| <= 0.012 (3 levels of 255), and at most half of Pillow's own
         # mean error against the original at qualities <= 25 (the codecs agree far better than either matches
-        # the original image).
-        # kornia's differentiable codec (the path a gradient takes); without one, jpeg *is* Pillow's round trip
-        # (tests/augment/test_fast_paths.py).
+        # the original image). kornia's differentiable codec runs with a gradient, on the plain path and off the
+        # CPU; the CPU engine *is* Pillow's round trip (exact: tests/augment/test_fast_paths.py).
         ref = np.stack([_pillow_jpeg(f, quality) for f in frames_uint8])
-        out = to_numpy(jpeg(images.clone().requires_grad_(True), quality))
+        out = to_numpy(jpeg(images.to(device).clone().requires_grad_(grad), quality))
         diff = np.abs(out - ref).mean()
         assert diff <= 0.012
         if quality <= 25:
@@ -48,7 +51,7 @@ class TestJpeg:
 
 class TestPixelate:
     @pytest.mark.parametrize("factor", [0.6, 0.5, 0.4, 0.3, 0.25])
-    def test_matches_pillow_box(self, frames_uint8, images, factor):
+    def test_matches_pillow_box(self, frames_uint8, images, factor, device):
         # Pillow rounds its intermediate to 8 bits: agreement within one level.
         h, w = frames_uint8[0].shape[:2]
         small = (int(w * factor), int(h * factor))
@@ -56,7 +59,7 @@ class TestPixelate:
             np.asarray(Image.fromarray(f).resize(small, Image.BOX).resize((w, h), Image.BOX)) / 255.0
             for f in frames_uint8
         ])
-        assert np.abs(to_numpy(pixelate(images, factor)) - ref).max() <= 1.01 / 255
+        assert np.abs(to_numpy(pixelate(images.to(device), factor)) - ref).max() <= 1.01 / 255
 
     def test_box_matrix_integer_ratio_is_block_mean(self):
         m = box_shrink_matrix(6, 3, torch.float64, torch.device("cpu"))

@@ -1,7 +1,7 @@
 """The no-gradient CPU fast paths against the plain (differentiable) paths, kornia's ops and Pillow.
 
-Each op picks its fast path when no gradient is recorded on the CPU (``fcndepth.augment.fused.use_fused``); an
-input that requires a gradient takes the plain torch / kornia path, so running both on the same values compares
+Each op picks its fast path when no gradient is recorded on the CPU (``fcndepth.augment._cpu.fused.eligible``);
+an input that requires a gradient takes the plain torch / kornia path, so running both on the same values compares
 the two. Channels-last batches (the layout ``torch.from_numpy(hwc).permute(0, 3, 1, 2)`` gives) are covered too.
 """
 
@@ -18,8 +18,8 @@ from kornia.augmentation import RandomRain, RandomSnow
 from kornia.contrib import diamond_square
 from PIL import Image
 
+from fcndepth.augment._cpu.fused import eligible, map_checked, power_into
 from fcndepth.augment.digital import jpeg, pixelate
-from fcndepth.augment.fused import map_checked, power_into, use_fused
 from fcndepth.augment.noise import low_light, shot_noise
 from fcndepth.augment.photometric import contrast, darken, gamma_correct
 from fcndepth.augment.weather import FIELD_REDUCTION, fog, haze, plasma_field, rain, snow
@@ -45,13 +45,13 @@ def _depth(images: torch.Tensor) -> torch.Tensor:
 
 
 class TestHelpers:
-    def test_use_fused(self, images):
-        assert use_fused(images, 0.5)
-        assert not use_fused(images.clone().requires_grad_(True))
-        assert not use_fused(images, torch.tensor([0.5, 0.5, 0.5], requires_grad=True))
-        assert not use_fused(images[:0]) and not use_fused(images.numpy())
+    def test_eligible(self, images):
+        assert eligible(images, 0.5)
+        assert not eligible(images.clone().requires_grad_(True))
+        assert not eligible(images, torch.tensor([0.5, 0.5, 0.5], requires_grad=True))
+        assert not eligible(images[:0]) and not eligible(images.numpy())
         with torch.no_grad():
-            assert use_fused(images.clone().requires_grad_(True))
+            assert eligible(images.clone().requires_grad_(True))
 
     def test_power_into_matches_float64(self):
         x = torch.cat([torch.tensor([0.0, 1.0, 1e-6]), torch.linspace(0, 1, 1001)])
@@ -81,10 +81,6 @@ class TestHelpers:
         bad[0, 0, 0, 0] = float("nan")
         with pytest.raises(ShapeError, match=r"expected values in \[0, 1\]"):
             map_checked(bad, lambda *a: None)
-        with pytest.raises(ShapeError, match=r"expected a float image in \[0, 1\], got dtype torch.uint8"):
-            map_checked(images.to(torch.uint8), lambda *a: None)
-        with pytest.raises(ShapeError, match=r"expected shape \(B, 3, H, W\), got \(3, 1, 64, 96\)"):
-            map_checked(images[:, :1], lambda *a: None)
 
     def test_memory_order_view(self, images):
         cl = images.contiguous(memory_format=torch.channels_last)
@@ -133,6 +129,18 @@ class TestPointwise:
         for op in (lambda t: darken(t, 0.4, 1.5), lambda t: jpeg(t, 20), lambda t: snow(t, 0.3, 2.0)):
             with pytest.raises(ShapeError, match=r"image: expected values in \[0, 1\], got range \[nan, nan\]"):
                 op(bad)
+
+    @pytest.mark.parametrize("op", [
+        lambda t: darken(t, 0.4, 1.5), lambda t: gamma_correct(t, 2.0), lambda t: contrast(t, 0.5),
+        lambda t: fog(t, torch.zeros_like(t[:, :1], dtype=torch.float32), 1.0), lambda t: jpeg(t, 20),
+        lambda t: snow(t, 0.3, 2.0), lambda t: pixelate(t, 0.5), lambda t: haze(t, _depth(t).float(), 0.02),
+        lambda t: rain(t, 10, 5, 1), lambda t: shot_noise(t, 12.0), lambda t: low_light(t, 0.4, 1.5, 100.0, 0.01)])
+    def test_layout_errors_before_the_fast_path(self, images, op):
+        # The op checks shape and dtype at its top; the engine only checks the range, in its own pass.
+        with pytest.raises(ShapeError, match=r"image: expected a float image in \[0, 1\], got dtype torch.uint8"):
+            op((images * 255).to(torch.uint8))
+        with pytest.raises(ShapeError, match=r"image: expected shape \(B, 3, H, W\), got \(3, 1, 64, 96\)"):
+            op(images[:, :1])
 
 
 class TestNoise:

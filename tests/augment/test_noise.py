@@ -1,29 +1,35 @@
-"""Noise ops: statistics against their distributions, determinism from a generator, independence per image."""
+"""Noise ops: statistics against their distributions, determinism from a generator, independence per image.
+
+The statistics are tested on every ``device`` (tests/augment/conftest.py), the generator on that device.
+"""
 
 from __future__ import annotations
 
 import pytest
 import torch
 
+from fcndepth.augment._cpu.poisson import POISSON_CHUNK
 from fcndepth.augment.noise import GaussianNoise, LowLight, ShotNoise, gaussian_noise, low_light, shot_noise
+from fcndepth.augment.params import poisson
 from fcndepth.errors import ConfigError
 
 
-def _gen(seed: int = 0) -> torch.Generator:
-    return torch.Generator().manual_seed(seed)
+def _gen(seed: int = 0, device: torch.device | str = "cpu") -> torch.Generator:
+    return torch.Generator(device=device).manual_seed(seed)
 
 
-def test_gaussian_noise_std_and_mean():
-    x = torch.full((2, 3, 64, 96), 0.5)
-    out = gaussian_noise(x, 0.08, _gen())
+def test_gaussian_noise_std_and_mean(device):
+    x = torch.full((2, 3, 64, 96), 0.5, device=device)
+    out = gaussian_noise(x, 0.08, _gen(device=device))
     # 36,864 draws: the sample std is within 2 % of 0.08 (its standard error is 0.4 %).
     assert float((out - x).std()) == pytest.approx(0.08, rel=0.02)
     assert abs(float((out - x).mean())) < 0.002
 
 
-def test_shot_noise_poisson_moments():
-    x = torch.full((2, 3, 64, 96), 0.5)
-    out = shot_noise(x, 12.0, _gen())
+@pytest.mark.parametrize("size", [(2, 3, 64, 96), (4, 3, 128, 160)])  # the second: chunked draws on the CPU
+def test_shot_noise_poisson_moments(device, size):
+    x = torch.full(size, 0.5, device=device)
+    out = shot_noise(x, 12.0, _gen(device=device))
     counts = out * 12.0
     # Poisson(6): mean 6, variance 6; counts are integers.
     assert torch.allclose(counts, counts.round(), atol=1e-4)
@@ -31,9 +37,9 @@ def test_shot_noise_poisson_moments():
     assert float(counts.var()) == pytest.approx(6.0, rel=0.05)
 
 
-def test_low_light_mean_and_variance():
-    x = torch.full((2, 3, 64, 96), 0.64)
-    out = low_light(x, 0.5, 1.5, 200.0, 0.01, _gen())
+def test_low_light_mean_and_variance(device):
+    x = torch.full((2, 3, 64, 96), 0.64, device=device)
+    out = low_light(x, 0.5, 1.5, 200.0, 0.01, _gen(device=device))
     dark = 0.5 * 0.64**1.5  # 0.256
     assert float(out.mean()) == pytest.approx(dark, rel=0.01)
     # Poisson variance dark / photons plus read noise variance.
@@ -67,8 +73,6 @@ def test_exceptions(images):
 
 
 def test_chunked_poisson_draws_do_not_depend_on_the_thread_count():
-    from fcndepth.augment.params import POISSON_CHUNK, poisson
-
     rate = torch.rand(3 * POISSON_CHUNK + 17) * 40
     threads = torch.get_num_threads()
     try:
@@ -83,8 +87,6 @@ def test_chunked_poisson_draws_do_not_depend_on_the_thread_count():
 
 
 def test_chunked_poisson_chunks_are_independent_draws():
-    from fcndepth.augment.params import POISSON_CHUNK, poisson
-
     counts = poisson(torch.full((4 * POISSON_CHUNK,), 5.0), _gen(2)).view(4, POISSON_CHUNK)
     # Each chunk has its own stream: no two chunks repeat each other, and together they are Poisson(5).
     for i in range(4):

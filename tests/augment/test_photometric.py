@@ -1,4 +1,7 @@
-"""Darkening, brightness, contrast and gamma against numpy / scikit-image implementations of the formulas."""
+"""Darkening, brightness, contrast and gamma against numpy / scikit-image implementations of the formulas.
+
+The tests against the formulas run on every ``device`` (tests/augment/conftest.py).
+"""
 
 from __future__ import annotations
 
@@ -28,9 +31,9 @@ def _interior(shape=(2, 3, 5, 6)) -> torch.Tensor:
 
 
 class TestDarken:
-    def test_matches_numpy(self, images):
+    def test_matches_numpy(self, images, device):
         x = to_numpy(images)
-        assert np.allclose(to_numpy(darken(images, 0.4, 1.5)), 0.4 * x**1.5, atol=1e-6)
+        assert np.allclose(to_numpy(darken(images.to(device), 0.4, 1.5)), 0.4 * x**1.5, atol=1e-6)
 
     def test_hand_value(self):
         assert darken(torch.full((1, 3, 1, 1), 0.25), 0.4, 1.5).flatten()[0].item() == pytest.approx(0.05)
@@ -52,9 +55,10 @@ class TestDarken:
 
 
 class TestGamma:
-    def test_matches_numpy_and_module(self, images):
-        assert np.allclose(to_numpy(gamma_correct(images, 2.2)), to_numpy(images) ** 2.2, atol=1e-6)
-        assert torch.equal(GammaCorrect(2.2)(images), gamma_correct(images, 2.2))
+    def test_matches_numpy_and_module(self, images, device):
+        x = images.to(device)
+        assert np.allclose(to_numpy(gamma_correct(x, 2.2)), to_numpy(images) ** 2.2, atol=1e-6)
+        assert torch.equal(GammaCorrect(2.2)(x), gamma_correct(x, 2.2))
 
     def test_gradcheck(self):
         assert torch.autograd.gradcheck(lambda t: gamma_correct(t, 1.7), (_interior(),))
@@ -62,14 +66,14 @@ class TestGamma:
 
 class TestBrightness:
     @pytest.mark.parametrize("delta", [0.1, 0.3, 0.5, -0.2])
-    def test_matches_skimage_hsv(self, images, delta):
+    def test_matches_skimage_hsv(self, images, delta, device):
         # ImageNet-C: HSV, V + delta, clip, back to RGB (scikit-image's colour conversions).
         ref = []
         for img in to_numpy(images):
             hsv = rgb2hsv(img)
             hsv[..., 2] = np.clip(hsv[..., 2] + delta, 0, 1)
             ref.append(hsv2rgb(hsv))
-        assert np.abs(to_numpy(brightness(images, delta)) - np.stack(ref)).max() < 1e-5
+        assert np.abs(to_numpy(brightness(images.to(device), delta)) - np.stack(ref)).max() < 1e-5
 
     def test_black_pixels_become_grey(self):
         out = brightness(torch.zeros(1, 3, 2, 2), 0.3)
@@ -82,11 +86,11 @@ class TestBrightness:
 
 class TestContrast:
     @pytest.mark.parametrize("factor", [0.4, 0.05, 1.5])
-    def test_matches_numpy(self, images, factor):
+    def test_matches_numpy(self, images, factor, device):
         x = to_numpy(images)
         means = x.mean(axis=(1, 2), keepdims=True)
         ref = np.clip((x - means) * factor + means, 0, 1)
-        assert np.abs(to_numpy(contrast(images, factor)) - ref).max() < 1e-6
+        assert np.abs(to_numpy(contrast(images.to(device), factor)) - ref).max() < 1e-6
 
     def test_mean_preserving(self, images):
         out = contrast(images, 0.3)

@@ -49,3 +49,11 @@ def test_a_class_without_a_reference_is_a_config_error() -> None:
 
     with pytest.raises(ConfigError, match="no per-image reference for Unlisted"):
         reference_for(Unlisted(), np.ones((2, 2)), np.zeros((2, 2)))
+
+
+def test_frame_only_references_need_no_scene_and_the_others_say_what_they_need() -> None:
+    frame = np.full((4, 16, 3), 128, dtype=np.uint8)
+    _, fn = reference_for(build_corruption("contrast", severity=2))
+    np.testing.assert_array_equal(fn(frame), frame)  # a flat frame keeps its mean under any contrast factor
+    with pytest.raises(ConfigError, match="reference for PairHaze needs the frame's depth and fog field"):
+        reference_for(build_corruption("haze", severity=1))

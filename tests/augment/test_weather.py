@@ -1,4 +1,7 @@
-"""Haze against the scattering formula in numpy, fog against ImageNet-C's formula, rain and snow via kornia."""
+"""Haze against the scattering formula in numpy, fog against ImageNet-C's formula, rain and snow via kornia.
+
+The tests against the formulas run on every ``device`` (tests/augment/conftest.py).
+"""
 
 from __future__ import annotations
 
@@ -20,11 +23,11 @@ def _depth(images: torch.Tensor) -> torch.Tensor:
 
 class TestHaze:
     @pytest.mark.parametrize(("beta", "airlight"), [(0.005, 0.8), (0.08, 0.6)])
-    def test_matches_numpy(self, images, beta, airlight):
+    def test_matches_numpy(self, images, beta, airlight, device):
         d = _depth(images)
         t = np.exp(-beta * d.numpy().transpose(0, 2, 3, 1))
         ref = to_numpy(images) * t + airlight * (1 - t)
-        assert np.abs(to_numpy(haze(images, d, beta, airlight)) - ref).max() < 1e-6
+        assert np.abs(to_numpy(haze(images.to(device), d.to(device), beta, airlight)) - ref).max() < 1e-6
 
     def test_invalid_depth_is_far(self, images):
         d = _depth(images)
@@ -52,13 +55,15 @@ class TestHaze:
 
 
 class TestFog:
-    def test_matches_imagenet_c_formula(self, images):
-        field = plasma_field(3, 64, 96, 0.5, images, torch.Generator().manual_seed(0))
-        x, f = to_numpy(images), to_numpy(field)
-        peak = x.max(axis=(1, 2, 3), keepdims=True)
-        ref = np.clip((x + 2.0 * f) * peak / (peak + 2.0), 0, 1)
-        assert np.abs(to_numpy(fog(images, field, 2.0)) - ref).max() < 1e-6
-        assert torch.equal(Fog(2.0)(images, field), fog(images, field, 2.0))
+    def test_matches_imagenet_c_formula(self, images, device):
+        x = images.to(device)
+        field = plasma_field(3, 64, 96, 0.5, x, torch.Generator(device=device).manual_seed(0))
+        assert field.device == x.device
+        f = to_numpy(field)
+        peak = to_numpy(images).max(axis=(1, 2, 3), keepdims=True)
+        ref = np.clip((to_numpy(images) + 2.0 * f) * peak / (peak + 2.0), 0, 1)
+        assert np.abs(to_numpy(fog(x, field, 2.0)) - ref).max() < 1e-6
+        assert torch.equal(Fog(2.0)(x, field), fog(x, field, 2.0))
 
     def test_field_range_and_determinism(self, images):
         a = plasma_field(2, 64, 96, 0.5, images, torch.Generator().manual_seed(1))
@@ -69,22 +74,27 @@ class TestFog:
 
 
 class TestRainSnow:
-    def test_rain_draws_streaks_deterministically(self, images):
-        a = rain(images, 50, 8, 1, torch.Generator().manual_seed(0))
-        assert torch.equal(a, rain(images, 50, 8, 1, torch.Generator().manual_seed(0)))
-        changed = (a != images).any(1)
+    def test_rain_draws_streaks_deterministically(self, images, device):
+        x = images.to(device)
+
+        def gen() -> torch.Generator:
+            return torch.Generator(device=device).manual_seed(0)
+
+        a = rain(x, 50, 8, 1, gen())
+        assert torch.equal(a, rain(x, 50, 8, 1, gen()))
+        changed = (a != x).any(1)
         assert 0 < float(changed.float().mean()) < 0.2
         # Streak pixels carry kornia's drop value 200/255.
-        assert torch.allclose(a[:, 0][changed], torch.tensor(200 / 255))
-        assert torch.equal(Rain(50, 8, 1)(images, torch.Generator().manual_seed(0)), a)
+        assert torch.allclose(a[:, 0][changed], torch.tensor(200 / 255, device=device))
+        assert torch.equal(Rain(50, 8, 1)(x, gen()), a)
 
     def test_rain_exceptions(self, images):
         with pytest.raises(ConfigError, match=r"drop_height_px: expected a value in \[1, 63\], got 64"):
             rain(images, 10, 64, 1)
 
-    def test_snow_brightens_dark_pixels_only(self, images):
-        out = snow(images, 0.4, 2.0)
-        assert torch.equal(Snow(0.4, 2.0)(images), out)
+    def test_snow_brightens_dark_pixels_only(self, images, device):
+        out = snow(images.to(device), 0.4, 2.0).cpu()
+        assert torch.equal(Snow(0.4, 2.0)(images.to(device)).cpu(), out)
         lightness = (images.amax(1) + images.amin(1)) / 2
         dark = lightness < 0.4 - 1e-3
         bright = lightness > 0.4 + 1e-3

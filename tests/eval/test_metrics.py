@@ -5,14 +5,12 @@ from __future__ import annotations
 import itertools
 import json
 import math
-from importlib.resources import files
 
 import cv2
 import numpy as np
 import pytest
 import torch
 from hydra.utils import instantiate
-from omegaconf import OmegaConf
 
 from fcndepth.errors import ConfigError, DataError, ShapeError
 from fcndepth.eval.metrics import (
@@ -26,6 +24,7 @@ from fcndepth.eval.metrics import (
     metric_label,
     metric_rows,
 )
+from fcndepth.options import load, options
 
 # The fractions as evaluate_depth.py writes them (garg) and as the Eigen-crop evaluations write them.
 REF_CROPS = {
@@ -269,13 +268,12 @@ class TestApi:
             metric_label("accuracy")
 
 
-METRICS_DIR = files("fcndepth.conf") / "metrics"
-METRICS_YAMLS = sorted(p.name[:-5] for p in METRICS_DIR.iterdir() if p.name.endswith(".yaml"))
+METRICS_YAMLS = options("metrics")
 
 
 @pytest.mark.parametrize("name", METRICS_YAMLS)
 def test_yaml_instantiates(name: str) -> None:
-    ev = instantiate(OmegaConf.load(str(METRICS_DIR / f"{name}.yaml")))
+    ev = instantiate(load("metrics", name))
     assert isinstance(ev, DepthEvaluator)
     gt = torch.full((1, 1, 32, 32), 10.0)
     ev.update(gt, gt, gt > 0, ["x"])
@@ -283,19 +281,20 @@ def test_yaml_instantiates(name: str) -> None:
 
 
 def test_presets() -> None:
-    def load(name: str) -> dict:
-        return instantiate(OmegaConf.load(str(METRICS_DIR / f"{name}.yaml"))).protocol()
+    def protocol(name: str) -> dict:
+        return instantiate(load("metrics", name)).protocol()
 
-    assert load("default")["crop"] == "none" and load("default")["averaging"] == "per_image"
-    assert (load("kitti_garg")["crop"], load("kitti_garg")["max_depth_m"]) == ("garg", 80.0)
-    assert load("kitti_eigen_crop")["crop"] == "eigen" and load("median_scaled")["median_scaling"] is True
-    assert (load("paper_bottom_half_40m")["max_depth_m"], load("paper_bottom_half_200m")["max_depth_m"]) == (40, 200)
+    assert protocol("default")["crop"] == "none" and protocol("default")["averaging"] == "per_image"
+    assert (protocol("kitti_garg")["crop"], protocol("kitti_garg")["max_depth_m"]) == ("garg", 80.0)
+    assert protocol("kitti_eigen_crop")["crop"] == "eigen" and protocol("median_scaled")["median_scaling"] is True
+    near, far = protocol("paper_bottom_half_40m"), protocol("paper_bottom_half_200m")
+    assert (near["max_depth_m"], far["max_depth_m"]) == (40, 200)
 
 
 @pytest.mark.parametrize("name", METRICS_YAMLS)
 def test_composes_in_the_real_config(name: str, compose_cfg) -> None:
     ev = instantiate(compose_cfg([f"metrics={name}"]).metrics)
-    assert ev.protocol() == instantiate(OmegaConf.load(str(METRICS_DIR / f"{name}.yaml"))).protocol()
+    assert ev.protocol() == instantiate(load("metrics", name)).protocol()
 
 
 @pytest.mark.parametrize(("src", "dst"), [((12, 20), (24, 40)), ((192, 640), (375, 1242)), ((30, 50), (17, 23)),

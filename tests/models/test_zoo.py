@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 from importlib.resources import files
 
 import pytest
@@ -11,6 +12,8 @@ from omegaconf import OmegaConf
 
 from fcndepth.losses import LogRMSELoss
 from fcndepth.models.inputs import input_channels
+from fcndepth.models.layers import Encoder
+from fcndepth.models.protocol import DepthModel
 
 MODEL_DIR = files("fcndepth.conf") / "model"
 MODEL_NAMES = sorted(p.name[: -len(".yaml")] for p in MODEL_DIR.iterdir() if p.name.endswith(".yaml"))
@@ -60,6 +63,20 @@ def test_contract_attributes(name: str) -> None:
     assert 0 < model.min_depth_m < model.max_depth_m
     assert isinstance(model.trainable, bool)
     assert model.trainable == any(True for _ in model.parameters())
+
+
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_satisfies_the_depth_model_protocol(name: str) -> None:
+    model = build(name)
+    assert isinstance(model, DepthModel)
+    # isinstance checks the names only; the signature is the contract's forward(x, K=None).
+    params = inspect.signature(model.forward).parameters
+    assert list(params)[:2] == ["x", "K"] and params["K"].default is None
+
+
+def test_protocol_rejects_a_module_without_the_contract() -> None:
+    assert not isinstance(Encoder(3, (4, 4, 8, 8, 16)), DepthModel)
+    assert not isinstance(torch.nn.Conv2d(3, 1, 1), DepthModel)
 
 
 @pytest.mark.parametrize("name", MODEL_NAMES)

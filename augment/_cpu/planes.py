@@ -13,7 +13,9 @@ each row (:func:`disk_blur_planes`) a row costs two taps, so a radius-10 disk co
 separable Gaussian that smooths its edge.
 
 Planes are independent, so they are spread over as many Python threads as PyTorch has intra-op threads
-(OpenCV releases the GIL while it filters); OpenCV's own thread pool is set to one thread meanwhile.
+(OpenCV releases the GIL while it filters); OpenCV's own thread pool is set to one thread meanwhile. The input
+range check runs in the same pass, plane by plane (``check_name``); shape, dtype and border rule are the op's to
+check (:func:`fcndepth.augment.params.check_layout`).
 """
 
 from __future__ import annotations
@@ -26,9 +28,8 @@ import cv2
 import numpy as np
 import torch
 
-from fcndepth.checks import check_shape
-from fcndepth.device import thread_map
 from fcndepth.errors import ShapeError
+from fcndepth.speed.threads import thread_map
 
 #: Largest tile side of a kernel that OpenCV filters directly in one call: 11 x 11 (121 taps) stays below its DFT
 #: switch at an area of 130.
@@ -38,14 +39,7 @@ TILE_AREA = 126
 BORDERS = {"replicate": cv2.BORDER_REPLICATE, "reflect": cv2.BORDER_REFLECT_101}
 
 
-def check_layout(x: torch.Tensor, name: str = "image") -> None:
-    """Raise ``check_image``'s errors for the shape and dtype of ``x`` only (the engine checks the range itself)."""
-    check_shape(x, ["B", 3, "H", "W"], name)
-    if not x.is_floating_point():
-        raise ShapeError(f"{name}: expected a float image in [0, 1], got dtype {x.dtype}")
-
-
-def use_planes(x: torch.Tensor) -> bool:
+def eligible(x: torch.Tensor) -> bool:
     """Return True where the OpenCV engine applies: a float32/float64 CPU batch that needs no gradient."""
     return (x.device.type == "cpu" and x.dtype in (torch.float32, torch.float64)
             and not (torch.is_grad_enabled() and x.requires_grad))
@@ -242,8 +236,8 @@ def disk_blur_planes(x: torch.Tensor, radius: float, smooth: torch.Tensor, borde
     composition is the smoothed-disk kernel because ``disk_kernel``'s array holds the full support of
     ``disk ⊛ smooth``. The running sums are taken in float64 of the plane less 0.5 (small magnitudes), from
     OpenCV's integral image; for a float32 batch they are then rounded to float32 for OpenCV's vectorised
-    filter (float64 filtering is about 15 times slower), which keeps the result within 1e-5 of the exact blur
-    (tests/augment/test_blur.py).
+    filter (float64 filtering is far slower; docs/performance.md), which keeps the result within 1e-5 of the
+    exact blur (tests/augment/test_blur.py).
     """
     border = BORDERS[border_type]
     h, w = x.shape[-2:]
@@ -270,7 +264,7 @@ def disk_blur_planes(x: torch.Tensor, radius: float, smooth: torch.Tensor, borde
         padded -= 0.5
         # Row running sums from OpenCV's float64 integral image (row y's sums are the difference of integral
         # rows y + 1 and y; an exact float64 subtraction of sums below 1e6 before the rounding to ``dtype``).
-        # np.cumsum along the rows takes 1.6 ms a plane and barely runs in parallel; this takes 0.7 ms and does.
+        # Faster than np.cumsum along the rows, and it runs in parallel, which np.cumsum barely does.
         integral = cv2.integral(padded, sdepth=cv2.CV_64F)
         if integral.ndim < padded.ndim:
             integral = integral[..., None]

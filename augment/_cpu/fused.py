@@ -1,15 +1,12 @@
-"""Helpers of the CPU fast paths that the corruptions take when no gradient is recorded (docs/augment.md).
+"""The in-place engine of the pointwise, noise and weather corruptions on a CPU batch without a gradient.
 
-A (4, 3, 375, 1242) float32 batch is 22 MB. Written as a chain of torch expressions, a pointwise op allocates a
-fresh image-sized temporary per step (page faults on first touch); the fast paths allocate the output once and
-run every later step in place on it, in the batch's own memory layout, image by image (:func:`map_checked`,
-the images spread over the shared thread pool): each image's [0, 1] check runs just before its steps, so the
-image (5.6 MB) is read from cache by the op. Why not smaller, cache-sized chunks: under
-``OMP_WAIT_POLICY=PASSIVE`` every torch call cost about 40 us of thread wake-up on the 2-core machine whatever
-its size, so a chunk loop (48 chunks of 128 K values per batch, 6 steps each) took 15-37 ms against 10 ms for
-the same steps on the whole batch. Per-image work in OpenCV runs in the shared thread pool
-(:func:`fcndepth.device.thread_map`). The ops
-keep their plain torch (or kornia) expression for autograd and other devices; :func:`use_fused` picks the path.
+Written as a chain of torch expressions, a pointwise op allocates a fresh image-sized temporary per step (page
+faults on first touch). This engine allocates the output once and runs every later step in place on it, in the
+batch's own memory layout, image by image (:func:`map_checked`, the images spread over the shared thread pool
+:func:`fcndepth.speed.threads.thread_map`): each image's [0, 1] check runs just before its steps, so the op
+reads the image from cache. Whole images rather than smaller, cache-sized chunks: every torch call pays a fixed
+thread wake-up, which a chunk loop pays many times over (docs/performance.md). The ops keep their plain torch
+(or kornia) expression for autograd and other devices; :func:`eligible` picks the path.
 """
 
 from __future__ import annotations
@@ -18,8 +15,8 @@ from collections.abc import Callable
 
 import torch
 
-from fcndepth.checks import check_image, check_shape, memory_order_view
-from fcndepth.device import thread_map
+from fcndepth.checks import check_image, memory_order_view
+from fcndepth.speed.threads import thread_map
 
 #: Float dtypes that numpy can view (the per-image range check then runs in numpy, in the thread pool).
 NUMPY_FLOATS = (torch.float16, torch.float32, torch.float64)
@@ -28,7 +25,7 @@ NUMPY_FLOATS = (torch.float16, torch.float32, torch.float64)
 EXACT_POWERS = (0.5, 1.0, 2.0, 3.0)
 
 
-def use_fused(image: object, *params: object) -> bool:
+def eligible(image: object, *params: object) -> bool:
     """Return whether the fast path applies: a non-empty CPU tensor and no gradient to record through any input."""
     if not isinstance(image, torch.Tensor) or image.device.type != "cpu" or not image.numel():
         return False
@@ -52,31 +49,27 @@ ImageStep = Callable[[torch.Tensor, torch.Tensor, int, torch.Tensor], None]
 def map_checked(image: torch.Tensor, step: ImageStep, name: str = "image", layout: str = "keep") -> torch.Tensor:
     """Return a fresh batch written by ``step`` image by image, each image's range checked just before its step.
 
-    One image (5.6 MB of float32 at 375x1242) stays in cache between the check and the op's first read of it,
-    where checking the whole batch first reads it from memory twice: a check and a copy took 16 ms per pair
-    this way against 31 ms. For float16/32/64 the images run in the shared thread pool
-    (:func:`fcndepth.device.thread_map`), so ``step`` must only touch image ``i`` of ``out``.
+    One image stays in cache between the check and the op's first read of it, where checking the whole batch
+    first reads it from memory twice. For float16/32/64 the images run in the shared thread pool
+    (:func:`fcndepth.speed.threads.thread_map`), so ``step`` must only touch image ``i`` of ``out``.
 
     Args:
-        image: (B, 3, H, W) float image batch.
+        image: (B, 3, H, W) float image batch (shape and dtype checked by the op).
         step: the op on one image (``ImageStep``).
         name: what the batch is called in error messages.
         layout: ``"keep"`` (the input's memory layout where it is dense) or ``"channels_first"``.
 
     Raises:
-        ShapeError: as :func:`fcndepth.checks.check_image` does, with the same messages (after the steps).
+        ShapeError: for values outside [0, 1] (NaN included), with :func:`fcndepth.checks.check_image`'s
+            message for the whole batch (after the steps).
     """
-    check_shape(image, ["B", 3, "H", "W"], name)
-    if not image.is_floating_point():
-        check_image(image, name)  # the dtype error
     x = image.detach()
     out = torch.empty_like(x) if layout == "keep" else torch.empty_like(x, memory_format=torch.contiguous_format)
     b = x.shape[0]
     in_range = [True] * b
     if x.dtype in NUMPY_FLOATS:
         # Images in the shared pool: numpy's min and max over each image's memory-order view, then its step
-        # (torch releases the GIL). 8 frames at 375x1242: a check and a copy in 6.0-6.8 ms against 10.3-10.4
-        # for the same calls image after image on the caller's thread, darkening and contrast 15-35 % faster.
+        # (torch releases the GIL).
         views = [memory_order_view(x[i]).numpy() for i in range(b)]
 
         def one(i: int) -> None:
@@ -98,9 +91,9 @@ def map_checked(image: torch.Tensor, step: ImageStep, name: str = "image", layou
 def power_into(x: torch.Tensor, exponent: float | torch.Tensor, out: torch.Tensor) -> torch.Tensor:
     """Write ``x ** exponent`` (``x >= 0``, exponent a float or broadcastable tensor > 0) into ``out``; return it.
 
-    ``torch.pow`` with a non-integer exponent runs unvectorised on the CPU (2.3 ns per float32 against 0.45 for
-    ``exp(exponent * log(x))``). The latter is within 2e-7 of the float64 power on [0, 1] (``x = 0`` gives
-    ``exp(-inf) = 0``); a float exponent in ``EXACT_POWERS`` keeps torch's exact product or square root.
+    Computed as ``exp(exponent * log(x))``, because ``torch.pow`` with a non-integer exponent runs unvectorised
+    on the CPU. That is within 2e-7 of the float64 power on [0, 1] (``x = 0`` gives ``exp(-inf) = 0``); a float
+    exponent in ``EXACT_POWERS`` keeps torch's exact product or square root.
     """
     if isinstance(exponent, float) and exponent in EXACT_POWERS:
         return torch.pow(x, exponent, out=out)
