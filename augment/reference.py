@@ -2,7 +2,8 @@
 
 Each reference takes one (H, W, 3) uint8 frame and returns the corrupted uint8 frame, as a per-image pipeline in
 the style of ImageNet-C would. They time the same operation as the batched ops of this package; they are not
-used by the ops themselves.
+used by the ops themselves. A :class:`~fcndepth.augment.pair.PairFunction` corruption names its own (``reference:``
+in its yaml), or has none.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from PIL import Image, ImageFilter
 
 from fcndepth.augment import corruptions
 from fcndepth.augment import corruptions_scene as scene
-from fcndepth.augment.pair import PairCorruption
+from fcndepth.augment.pair import PairCorruption, PairFunction
 from fcndepth.errors import ConfigError
 
 PerImage = Callable[[np.ndarray], np.ndarray]
@@ -269,6 +270,26 @@ FRAME_ONLY: frozenset[type] = frozenset({corruptions.PairGaussianBlur, corruptio
                                          corruptions.PairContrast})
 
 
+def has_reference(corruption: PairCorruption) -> bool:
+    """Return whether :func:`reference_for` has a per-image reference for ``corruption``."""
+    if isinstance(corruption, PairFunction):
+        return corruption.reference is not None
+    return type(corruption) in REFERENCES
+
+
+def frame_only(corruption: PairCorruption) -> bool:
+    """Return whether the reference of ``corruption`` reads the frame alone (:data:`FRAME_ONLY`, or a function's)."""
+    return isinstance(corruption, PairFunction) or type(corruption) in FRAME_ONLY
+
+
+def _function_reference(corruption: PairFunction) -> tuple[str, PerImage]:
+    ref, params = corruption.reference, corruption.params
+    if ref is None:
+        raise ConfigError(f"no per-image reference for the corruption function {corruption.fn_name} (its yaml "
+                          "names none: add reference: module.function)")
+    return getattr(ref, "__name__", type(ref).__name__), lambda im: ref(im, **params)
+
+
 def reference_for(
     corruption: PairCorruption, depth_m: np.ndarray | None = None, field: np.ndarray | None = None, seed: int = 0
 ) -> tuple[str, PerImage]:
@@ -276,22 +297,24 @@ def reference_for(
 
     Args:
         corruption: a pair corruption from the registry.
-        depth_m: (H, W) dense depth in metres for haze; may be None for the :data:`FRAME_ONLY` classes.
+        depth_m: (H, W) dense depth in metres for haze; may be None where :func:`frame_only`.
         field: (H, W) fog field in [0, 1] (the reference does not time the fractal's generation); may be None
-            for the :data:`FRAME_ONLY` classes.
+            where :func:`frame_only`.
         seed: seed of the numpy generator for noise and rain, and of the motion-blur angle.
 
     Raises:
-        ConfigError: naming the corruption's class when it has no reference here, or when its reference needs
-            the depth and fog field and they are not given.
+        ConfigError: naming the corruption's class (or function) when it has no reference (see
+            :func:`has_reference`), or when its reference needs the depth and fog field and they are not given.
     """
     kind = type(corruption)
+    if isinstance(corruption, PairFunction):
+        return _function_reference(corruption)
     build = REFERENCES.get(kind)
     if build is None:
         known = ", ".join(sorted(k.__name__ for k in REFERENCES))
         raise ConfigError(f"no per-image reference for {kind.__name__} (references exist for {known})")
-    if kind not in FRAME_ONLY and (depth_m is None or field is None):
-        only = ", ".join(sorted(k.__name__ for k in FRAME_ONLY))
+    if not frame_only(corruption) and (depth_m is None or field is None):
+        only = ", ".join(sorted(k.__name__ for k in FRAME_ONLY | {PairFunction}))
         raise ConfigError(f"the per-image reference for {kind.__name__} needs the frame's depth and fog field "
                           f"(frame-only references: {only})")
     return build(corruption, Scene(depth_m, field, np.random.default_rng(seed), seed))

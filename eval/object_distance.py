@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fcndepth.errors import ShapeError
-from fcndepth.eval.metrics import sample_bilinear
+from fcndepth.eval.protocol import sample_bilinear
 from fcndepth.io.kitti_text import ObjectLabel
 
 ROAD_USERS = ("Car", "Van", "Truck", "Pedestrian", "Person_sitting", "Cyclist", "Tram")

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from fcndepth.errors import ConfigError
-from fcndepth.eval.metrics import HIGHER_IS_BETTER
+from fcndepth.eval.formulas import HIGHER_IS_BETTER
 from fcndepth.eval.paper_values import CITATION, PAPER_METRICS, PaperTable, paper_table
 from fcndepth.eval.tables import write_tables
 

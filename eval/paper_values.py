@@ -6,7 +6,7 @@ and Systems (IROS), 2016: Tables 1-5 (I-V in its numbering), transcribed in issu
 :mod:`fcndepth.eval.paper_tables` puts them beside a multirun's own numbers; docs/paper.md lists them with what
 each table compares.
 
-Metric keys are the project's (:data:`fcndepth.eval.metrics.METRIC_NAMES`): ``delta1`` .. ``delta3`` (δ < 1.25^k),
+Metric keys are the project's (:data:`fcndepth.eval.formulas.METRIC_NAMES`): ``delta1`` .. ``delta3`` (δ < 1.25^k),
 ``rmse`` (linear, m), ``rmse_log`` (log RMSE) and ``si_log``. The paper's "scale-invariant log" (SI) is Eigen et
 al.'s (NIPS 2014) scale-invariant error mean d² − (mean d)², d = ln pred − ln gt, without a square root, which is
 what the project's ``si_log`` computes; the paper's own SI values track its log RMSE squared (Table 2:

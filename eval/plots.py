@@ -21,7 +21,7 @@ from matplotlib.ticker import ScalarFormatter
 from fcndepth.errors import DataError
 from fcndepth.io.atomic import atomic_path
 
-#: Axis labels with units and the direction of "better" for each metric name of ``fcndepth.eval.metrics``.
+#: Axis labels with units and the direction of "better" for each metric name of ``fcndepth.eval.formulas``.
 METRIC_LABELS = {
     "abs_rel": "AbsRel (mean |d − d*| / d*, lower is better)",
     "sq_rel": "SqRel (m, lower is better)",

@@ -9,7 +9,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from fcndepth.eval.metrics import METRIC_NAMES, metric_rows
+from fcndepth.eval.formulas import METRIC_NAMES, metric_rows
 from fcndepth.eval.tables import to_markdown, write_tables
 from fcndepth.io.atomic import write_text_atomic
 

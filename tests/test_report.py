@@ -11,7 +11,7 @@ from PIL import Image
 
 from fcndepth.errors import DataError
 from fcndepth.eval.figures import qualitative_grid, training_curves
-from fcndepth.eval.metrics import METRIC_NAMES
+from fcndepth.eval.formulas import METRIC_NAMES
 from fcndepth.eval.report import write_report
 
 RESULTS = {

@@ -2,8 +2,9 @@
 
 Both sides corrupt the same frames in the same run: ours as one call of the pair corruption on ``batch_size``
 images (``batch_size / 2`` pairs) on ``cfg.device``, the reference one uint8 image at a time with Pillow, numpy,
-OpenCV or scikit-image (``fcndepth.augment.reference``). Timings are the best and the median of ``repeats``
-calls after a warm-up; on a shared machine they are noisy, and the best is the more reproducible.
+OpenCV or scikit-image (``fcndepth.augment.reference``); a function corruption whose yaml names no reference is
+timed alone, its row saying "no reference". Timings are the best and the median of ``repeats`` calls after a
+warm-up; on a shared machine they are noisy, and the best is the more reproducible.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from omegaconf import DictConfig
 from PIL import Image
 from tqdm import tqdm
 
-from fcndepth.augment.reference import reference_for
+from fcndepth.augment.reference import has_reference, reference_for
 from fcndepth.augment.registry import build_corruption, corruption_spec, known_corruptions, severity_params
 from fcndepth.augment.weather import plasma_field
 from fcndepth.device import resolve_device
@@ -123,7 +124,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             return c(batch[:half], batch[half:], depth=depth, generator=gen)
 
         fns, syncs = [ours], [sync]
-        if t.reference:
+        with_reference = bool(t.reference) and has_reference(c)  # a function corruption may name none
+        if with_reference:
             ref_name, ref = reference_for(c, depth_np, field, int(t.seed))
             fns.append(lambda ref=ref: [ref(f) for f in frames])
             syncs.append(lambda: None)
@@ -136,11 +138,14 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "params": ", ".join(f"{k}={v}" for k, v in params.items()),
             "ours_ms": 1000 * best, "ours_median_ms": 1000 * median, "ours_images_per_s": n / best,
         }
-        if t.reference:
+        if with_reference:
             ref_best, ref_median = timings[1]
             row.update({"reference": ref_name, "reference_ms": 1000 * ref_best,
                         "reference_median_ms": 1000 * ref_median, "reference_images_per_s": n / ref_best,
                         "speedup": ref_best / best})
+        elif t.reference:
+            row.update({"reference": "no reference", "reference_ms": None, "reference_median_ms": None,
+                        "reference_images_per_s": None, "speedup": None})
         rows.append(row)
     caption = (
         f"Corruption speed at {h}x{w}, {n} images per call ({n // 2} pairs) on {device} "
@@ -154,5 +159,5 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     table = to_markdown(rows, caption=caption, digits=1)
     print(table)
     log.info("wrote %s", ", ".join(str(p) for p in paths.values()))
-    slower = [f"{r['corruption']}@{r['severity']}" for r in rows if r.get("speedup", 1.0) < 1.0]
+    slower = [f"{r['corruption']}@{r['severity']}" for r in rows if (r.get("speedup") or 1.0) < 1.0]
     return {"rows": len(rows), "slower_than_reference": slower, "table": str(paths["md"])}

@@ -50,13 +50,14 @@ def reference_op(condition: Condition) -> PerImage:
     Raises:
         ConfigError: for a corruption without a per-image reference here.
     """
-    from fcndepth.augment.reference import FRAME_ONLY, reference_for
+    from fcndepth.augment.reference import frame_only, reference_for
     from fcndepth.augment.registry import build_corruption
 
     c = build_corruption(condition.corruption, severity=condition.severity, **dict(condition.params))
-    if type(c) not in FRAME_ONLY:
+    if not frame_only(c):
         raise ConfigError(f"bench_sweep: no per-image reference for {condition.label!r} ({type(c).__name__}); use "
-                          "Gaussian blur, darkening, gamma or contrast conditions")
+                          "Gaussian blur, darkening, gamma or contrast conditions, or a function corruption "
+                          "(PairFunction) whose yaml names a reference")
     return reference_for(c)[1]
 
 

@@ -23,8 +23,8 @@ from omegaconf import DictConfig
 from fcndepth.checkpoint import load_checkpoint
 from fcndepth.errors import CheckpointError, ConfigError
 from fcndepth.eval.figures import qualitative_grid, training_curves
+from fcndepth.eval.formulas import METRIC_NAMES
 from fcndepth.eval.groups import group_means
-from fcndepth.eval.metrics import METRIC_NAMES
 from fcndepth.eval.report import write_report
 from fcndepth.eval.tables import to_csv
 from fcndepth.eval_setup import EvalContext, evaluation_context

@@ -248,7 +248,7 @@ def _write_outputs(cfg: DictConfig, ctx: EvalContext, models: list[SweptModel], 
                    ) -> tuple[list[dict[str, Any]], RobustnessScores | None, dict[str, Path]]:
     """Write the sweep's tables, figures and report (:func:`fcndepth.eval.sweep_report.write_sweep_outputs`);
     return ``(rows, scores or None, files)``."""
-    from fcndepth.eval.metrics import HIGHER_IS_BETTER, METRIC_NAMES
+    from fcndepth.eval.formulas import HIGHER_IS_BETTER, METRIC_NAMES
     from fcndepth.eval.obstacle_report import obstacle_columns
 
     t, flow_backend, meta = cfg.task, ctx.flow_backend, ctx.meta

@@ -1,4 +1,5 @@
-"""The per-image CPU references of the speed benchmark: one per corruption class, chosen by class."""
+"""The per-image CPU references of the speed benchmark: one per corruption class, chosen by class, or a function
+corruption's own."""
 
 from __future__ import annotations
 
@@ -7,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fcndepth.augment.pair import PairCorruption
-from fcndepth.augment.reference import REFERENCES, reference_for
+from fcndepth.augment.pair import PairCorruption, PairFunction
+from fcndepth.augment.photometric import gamma_correct
+from fcndepth.augment.reference import REFERENCES, frame_only, has_reference, reference_for
 from fcndepth.augment.registry import build_corruption
 from fcndepth.errors import ConfigError
 
@@ -21,7 +23,7 @@ def test_every_configured_corruption_has_a_reference(name: str) -> None:
         c = build_corruption(name)
     except ConfigError:  # a swept corruption: no preset, only severities
         c = build_corruption(name, severity=3)
-    assert type(c) in REFERENCES
+    assert has_reference(c) and (isinstance(c, PairFunction) or type(c) in REFERENCES)
     frame = np.random.default_rng(0).integers(0, 256, (64, 96, 3), dtype=np.uint8)  # taller than a rain drop
     depth = np.linspace(80.0, 3.0, 64)[:, None].repeat(96, 1)
     label, fn = reference_for(c, depth, np.zeros((64, 96)), seed=0)
@@ -57,3 +59,18 @@ def test_frame_only_references_need_no_scene_and_the_others_say_what_they_need()
     np.testing.assert_array_equal(fn(frame), frame)  # a flat frame keeps its mean under any contrast factor
     with pytest.raises(ConfigError, match="reference for PairHaze needs the frame's depth and fog field"):
         reference_for(build_corruption("haze", severity=1))
+
+
+def test_a_function_corruption_has_the_reference_its_yaml_names_or_none() -> None:
+    frame = np.arange(0, 256, 4, dtype=np.uint8).reshape(4, 16, 1).repeat(3, axis=2)
+    plain = PairFunction(gamma_correct, gamma=2.0)
+    assert not has_reference(plain) and frame_only(plain)
+    with pytest.raises(ConfigError, match="no per-image reference for the corruption function gamma_correct"):
+        reference_for(plain)
+
+    def squared(im: np.ndarray, gamma: float) -> np.ndarray:
+        return np.clip(np.rint((im / 255.0) ** gamma * 255.0), 0, 255).astype(np.uint8)
+
+    label, fn = reference_for(PairFunction(gamma_correct, reference=squared, gamma=2.0))
+    assert label == "squared"
+    np.testing.assert_array_equal(fn(frame), squared(frame, 2.0))

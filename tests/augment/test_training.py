@@ -66,3 +66,11 @@ def test_config_errors():
         PairAugment([{"name": "gaussian_blur", "p": 0.5, "ranges": {"radius": [1, 2]}}])
     with pytest.raises(ConfigError, match=r"augment.gaussian_blur.ranges.radius_px: expected low <= high"):
         PairAugment([{"name": "gaussian_blur", "p": 0.5, "ranges": {"radius_px": [3, 1]}}])
+
+
+def test_augment_group_composes_and_instantiates(compose_cfg, images):
+    for option in ("none", "robust"):
+        aug = instantiate(compose_cfg([f"augment={option}"]).augment)
+        assert isinstance(aug, PairAugment)
+        out_t, _ = aug(images, images, depth=None, generator=torch.Generator().manual_seed(0))
+        assert out_t.shape == images.shape

@@ -1,4 +1,5 @@
-"""``task=prepare`` for KITTI (ground-truth export) and the KITTI data yamls composed through Hydra."""
+"""KITTI's ``prepare()`` (ground-truth export) and the KITTI data yamls composed through Hydra (the task on a KITTI
+tree: tests/tasks/test_prepare.py)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,6 @@ from fcndepth.data.splits import load_split
 from fcndepth.io.atomic import read_json
 from fcndepth.io.kitti_text import read_kitti_calib, write_kitti_calib
 from fcndepth.io.png import read_depth_png
-from fcndepth.tasks.prepare import run as run_prepare
 from tests.conftest import shared_path
 from tests.data.kitti_tree import make_kitti_raw_tree
 from tests.data.reference import project_reference
@@ -140,23 +140,6 @@ class TestYamls:
         assert "test" in src.splits and name in src.describe()
         for split in src.splits:
             assert len(src.entries(split)[0]) in (697, 652, 39810, 4424)
-
-    def test_prepare_task_on_tree(self, compose_cfg, tree, tmp_path):
-        root, split = tree
-        cfg = compose_cfg(
-            [
-                "task=prepare",
-                "data=kitti_eigen",
-                f"data.root={root}",
-                f"data.split_files.test={split}",
-                "data.gt=lidar",
-                "data.export_gt=[lidar]",
-            ]
-        )
-        result = run_prepare(cfg)
-        assert result["data_dir"] == str(tmp_path / "data" / "kitti_gt")
-        src = instantiate(cfg.data)
-        assert len(src.dataset("test")) == 3 and (tmp_path / "data" / "kitti_gt" / "export.json").is_file()
 
 
 @pytest.mark.slow

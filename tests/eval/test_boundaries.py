@@ -17,7 +17,8 @@ from fcndepth.eval.boundaries import (
     depth_boundary_errors,
     depth_edges,
 )
-from fcndepth.eval.metrics import METRIC_NAMES, DepthEvaluator, depth_metrics
+from fcndepth.eval.formulas import METRIC_NAMES, depth_metrics
+from fcndepth.eval.metrics import DepthEvaluator
 
 H, W, C = 32, 64, 20  # the wall covers columns < C
 

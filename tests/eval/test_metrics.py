@@ -1,4 +1,4 @@
-"""Depth metrics against a float64 numpy / OpenCV reference of monodepth2's evaluate_depth.py, with every option."""
+"""The depth evaluator against a float64 numpy / OpenCV reference of monodepth2's evaluate_depth.py, every option."""
 
 from __future__ import annotations
 
@@ -13,18 +13,11 @@ import torch
 from hydra.utils import instantiate
 
 from fcndepth.errors import ConfigError, DataError, ShapeError
-from fcndepth.eval.metrics import (
-    BOUNDARY_METRIC_NAMES,
-    HIGHER_IS_BETTER,
-    METRIC_NAMES,
-    PIXEL_METRIC_NAMES,
-    DepthEvaluator,
-    crop_mask,
-    depth_metrics,
-    metric_label,
-    metric_rows,
-)
+from fcndepth.eval.formulas import METRIC_NAMES, PIXEL_METRIC_NAMES
+from fcndepth.eval.metrics import DepthEvaluator
+from fcndepth.eval.protocol import Protocol
 from fcndepth.options import load, options
+from tests.eval.metrics_cases import as_torch, random_case
 
 # The fractions as evaluate_depth.py writes them (garg) and as the Eigen-crop evaluations write them.
 REF_CROPS = {
@@ -83,21 +76,6 @@ def ref_evaluate(preds, gts, valids, min_depth, max_depth, crop, median_scaling,
     return out, per_image, ratios
 
 
-def random_case(seed: int, b: int = 3, h: int = 24, w: int = 40, pred_hw: tuple[int, int] | None = None):
-    rng = np.random.default_rng(seed)
-    gt = rng.uniform(0.5, 120.0, size=(b, h, w))
-    valid = rng.random((b, h, w)) > 0.25
-    ph, pw = pred_hw or (h, w)
-    pred = np.exp(rng.normal(np.log(30.0), 0.8, size=(b, ph, pw)))
-    pred[:, 0, 0] = 1e-5  # below the minimum: exercises the clamp
-    return pred, gt, valid
-
-
-def as_torch(pred, gt, valid):
-    return (torch.from_numpy(pred).float()[:, None], torch.from_numpy(gt).float()[:, None],
-            torch.from_numpy(valid)[:, None])
-
-
 OPTIONS = list(itertools.product(["none", "garg", "eigen", "bottom_half"], [False, True], ["per_image", "pooled"],
                                  [None, (12, 20)]))
 
@@ -140,32 +118,6 @@ class TestAgainstReference:
 
 
 class TestHandMade:
-    def test_constant_ratio(self) -> None:
-        gt = torch.full((1, 1, 4, 5), 10.0)
-        valid = torch.ones_like(gt, dtype=torch.bool)
-        m = {k: float(v) for k, v in depth_metrics(gt * 1.25, gt, valid).items()}
-        assert m["abs_rel"] == pytest.approx(0.25)
-        assert m["sq_rel"] == pytest.approx(2.5**2 / 10)
-        assert m["rmse"] == pytest.approx(2.5)
-        assert m["rmse_log"] == pytest.approx(math.log(1.25))
-        assert m["log10"] == pytest.approx(math.log10(1.25))
-        assert m["si_log"] == pytest.approx(0.0, abs=1e-15)
-        # max(pred/gt, gt/pred) = 1.25 exactly is not < 1.25.
-        assert (m["delta1"], m["delta2"], m["delta3"]) == (0.0, 1.0, 1.0)
-        assert m["n_pixels"] == 20 and m["scale"] == 1.0
-
-    def test_median_scaling_removes_a_global_scale(self) -> None:
-        gt = torch.tensor([2.0, 5.0, 9.0, 30.0]).view(1, 1, 2, 2)
-        m = depth_metrics(gt * 3.0, gt, torch.ones_like(gt, dtype=torch.bool), median_scaling=True)
-        assert float(m["scale"]) == pytest.approx(1 / 3)
-        assert float(m["abs_rel"]) == pytest.approx(0.0, abs=1e-12) and float(m["delta1"]) == 1.0
-
-    def test_si_log_by_hand(self) -> None:
-        # d = ln2, 0: mean d² − (mean d)² = ln²2 / 2 − ln²2 / 4 = ln²2 / 4.
-        gt = torch.ones(1, 1, 1, 2)
-        m = depth_metrics(torch.tensor([2.0, 1.0]).view(1, 1, 1, 2), gt, gt > 0)
-        assert float(m["si_log"]) == pytest.approx(math.log(2) ** 2 / 4)
-
     def test_pooled_differs_from_per_image(self) -> None:
         # Image 0: one pixel, abs_rel 1. Image 1: three exact pixels. Per image (1 + 0) / 2; pooled 1 / 4.
         gt = torch.ones(2, 1, 1, 3)
@@ -177,21 +129,6 @@ class TestHandMade:
             ev = DepthEvaluator(averaging=averaging)
             ev.update(pred, gt, valid)
             assert ev.compute()["abs_rel"] == pytest.approx(expected)
-
-    def test_crop_fractions(self) -> None:
-        # int() truncates: on 370×1224, 0.99189189·370 = 366.99999… and 0.03594771·1224 = 43.99999…
-        # (evaluate_depth.py's comment rounds these to 367 and 44).
-        garg = crop_mask(370, 1224, "garg")
-        rows, cols = garg.any(1).nonzero().flatten(), garg.any(0).nonzero().flatten()
-        assert (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1) == (151, 366, 43, 1180)
-        garg = crop_mask(375, 1242, "garg")
-        rows, cols = garg.any(1).nonzero().flatten(), garg.any(0).nonzero().flatten()
-        assert (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1) == (153, 371, 44, 1197)
-        eigen = crop_mask(375, 1242, "eigen")
-        rows, cols = eigen.any(1).nonzero().flatten(), eigen.any(0).nonzero().flatten()
-        assert (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1) == (124, 342, 44, 1197)
-        assert int(crop_mask(7, 3, "bottom_half").sum()) == 4 * 3 and bool(crop_mask(7, 3, "bottom_half")[3:].all())
-        assert bool(crop_mask(5, 6, "none").all())
 
     def test_empty_image_is_recorded_and_skipped(self) -> None:
         gt = torch.full((2, 1, 2, 2), 10.0)
@@ -211,38 +148,16 @@ class TestHandMade:
         assert ev.compute()["abs_rel"] == 0.0 and len(ev.records) == 1
 
 
-    def test_noncontiguous_and_low_precision_input(self) -> None:
-        pred, gt, valid = as_torch(*random_case(5))
-        ref = depth_metrics(pred, gt, valid, crop="garg")
-        flipped = [t.transpose(-1, -2).contiguous().transpose(-1, -2) for t in (pred, gt, valid)]
-        assert not flipped[0].is_contiguous()
-        for k, v in depth_metrics(*flipped, crop="garg").items():
-            torch.testing.assert_close(v, ref[k], equal_nan=True)
-        # A bf16 prediction (autocast output) is evaluated as the float64 of its bf16 values.
-        low = depth_metrics(pred.bfloat16(), gt, valid)
-        torch.testing.assert_close(low["rmse"], depth_metrics(pred.bfloat16().float(), gt, valid)["rmse"])
-
-
 class TestApi:
-    def test_names_and_directions(self) -> None:
-        assert METRIC_NAMES == ("abs_rel", "sq_rel", "rmse", "rmse_log", "log10", "si_log",
-                                "delta1", "delta2", "delta3", "dbe_acc", "dbe_comp")
-        assert METRIC_NAMES == PIXEL_METRIC_NAMES + BOUNDARY_METRIC_NAMES
-        assert [k for k in METRIC_NAMES if HIGHER_IS_BETTER[k]] == ["delta1", "delta2", "delta3"]
-        assert metric_label("delta1") == "δ < 1.25 (higher is better)"
-        assert metric_label("rmse").endswith("(lower is better)")
-        assert metric_label("dbe_acc") == "Depth boundary error, accuracy (px) (lower is better)"
-        assert metric_label("dbe_comp").endswith("(lower is better)")
-        assert [r["metric"] for r in metric_rows({"m": {}})] == [metric_label(n) for n in METRIC_NAMES]
-        rows = metric_rows({"fcn_flow": {"rmse": 3.0}, "median_depth": {"rmse": 9.0}}, ["rmse"])
-        assert rows == [{"metric": metric_label("rmse"), "fcn_flow": 3.0, "median_depth": 9.0}]
-
     def test_protocol_and_caption(self) -> None:
         ev = DepthEvaluator(1e-3, 80.0, "garg", True, "pooled")
         p = ev.protocol()
         assert (p["min_depth_m"], p["max_depth_m"], p["crop"], p["median_scaling"], p["averaging"]) == (
             1e-3, 80.0, "garg", True, "pooled")
         assert (p["boundary_theta_px"], p["boundary_min_valid"]) == (10.0, 0.5)
+        assert ev.settings == Protocol(1e-3, 80.0, "garg", True, "pooled") and p == ev.settings.to_dict()
+        assert (ev.min_depth_m, ev.max_depth_m, ev.crop, ev.median_scaling, ev.averaging, ev.boundary_theta_px,
+                ev.boundary_min_valid) == (1e-3, 80.0, "garg", True, "pooled", 10.0, 0.5)
         assert ev.describe() == ("depth 0.001-80 m, Garg crop, median scaling, pooled over pixels, "
                                  "boundary errors theta 10 px where >= 50% valid")
 
@@ -264,8 +179,6 @@ class TestApi:
             DepthEvaluator(crop="kb")
         with pytest.raises(ConfigError, match="metrics.averaging"):
             DepthEvaluator(averaging="median")
-        with pytest.raises(ConfigError, match="unknown name"):
-            metric_label("accuracy")
 
 
 METRICS_YAMLS = options("metrics")
@@ -297,19 +210,6 @@ def test_composes_in_the_real_config(name: str, compose_cfg) -> None:
     assert ev.protocol() == instantiate(load("metrics", name)).protocol()
 
 
-@pytest.mark.parametrize(("src", "dst"), [((12, 20), (24, 40)), ((192, 640), (375, 1242)), ((30, 50), (17, 23)),
-                                          ((1, 7), (3, 5))])
-def test_sample_bilinear_equals_a_full_resize(src, dst) -> None:
-    from fcndepth.eval.metrics import sample_bilinear
-
-    g = torch.Generator().manual_seed(3)
-    pred = torch.rand(2, 1, *src, generator=g, dtype=torch.float64) * 50
-    full = torch.nn.functional.interpolate(pred, size=dst, mode="bilinear", align_corners=False).numpy()
-    b, _, y, x = np.meshgrid(*(np.arange(n) for n in full.shape), indexing="ij")
-    got = sample_bilinear(pred.numpy(), dst, b.reshape(-1), y.reshape(-1), x.reshape(-1))
-    assert np.allclose(got, full.reshape(-1), rtol=1e-12, atol=1e-12)
-
-
 @pytest.mark.parametrize(("crop", "median_scaling", "pred_hw"), [("none", False, None), ("garg", True, (12, 20)),
                                                                  ("bottom_half", False, (12, 20))])
 def test_shared_counted_pixels_equal_a_plain_update(crop, median_scaling, pred_hw) -> None:
@@ -318,6 +218,7 @@ def test_shared_counted_pixels_equal_a_plain_update(crop, median_scaling, pred_h
     plain = DepthEvaluator(1e-3, 80.0, crop, median_scaling)
     shared = DepthEvaluator(1e-3, 80.0, crop, median_scaling)
     counted = shared.count(tg, tv)
+    assert counted.protocol == shared.settings.counting  # the key a sweep shares it under
     for scale in (1.0, 1.3):  # two "conditions" of one batch
         plain.update(tp * scale, tg, tv)
         shared.update(tp * scale, tg, tv, counted=counted)

@@ -1,4 +1,5 @@
-"""Runs side by side: rows read back from hand-written run folders, the table, the figure."""
+"""Runs side by side: rows read back from hand-written run folders (the task's table and figure:
+tests/tasks/test_compare_runs.py)."""
 
 from __future__ import annotations
 
@@ -7,11 +8,9 @@ import math
 from pathlib import Path
 
 import pytest
-from PIL import Image
 
-from fcndepth.errors import ConfigError, DataError
+from fcndepth.errors import DataError
 from fcndepth.eval.run_comparison import run_row
-from fcndepth.tasks import compare_runs
 
 
 def fake_run(folder: Path, delta1: float, real: float | None, steps: int, seconds: float, seqs: int) -> Path:
@@ -44,23 +43,3 @@ def test_not_a_run_folder(tmp_path):
     (tmp_path / "x").mkdir()
     with pytest.raises(DataError, match="metrics.json"):
         run_row(tmp_path / "x")
-
-
-def test_task_writes_table_and_figure(compose_cfg, tmp_path):
-    a = fake_run(tmp_path / "a", 0.4, 0.55, steps=250, seconds=600.0, seqs=50)
-    b = fake_run(tmp_path / "b", 0.5, 0.62, steps=1000, seconds=2400.0, seqs=225)
-    out = tmp_path / "out"
-    result = compare_runs.run(compose_cfg(["task=compare_runs", f"runs=[{a},{b}]", "labels=[small,big]",
-                                           f"paths.output_dir={out}"]))
-    assert [r["run"] for r in result["rows"]] == ["small", "big"]
-    assert "| big | net | 4500 | 8000 |" in (out / "compare_runs.md").read_text()
-    with Image.open(out / "compare_runs.png") as im:
-        assert im.format == "PNG" and im.width > 500
-
-
-def test_task_needs_runs_and_matching_labels(compose_cfg, tmp_path):
-    with pytest.raises(ConfigError, match="needs run folders"):
-        compare_runs.run(compose_cfg(["task=compare_runs"]))
-    a = fake_run(tmp_path / "a", 0.4, 0.55, steps=250, seconds=600.0, seqs=50)
-    with pytest.raises(ConfigError, match="expected 1 names"):
-        compare_runs.run(compose_cfg(["task=compare_runs", f"runs=[{a}]", "labels=[x,y]"]))

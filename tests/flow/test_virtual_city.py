@@ -1,5 +1,6 @@
-"""Flow on rendered virtual-city pairs: the sign/grid convention against the renderer's exact flow, and the
-tasks that read the configured data (flow_eval's ``data`` set, flow_cache), composed through Hydra."""
+"""Flow on rendered virtual-city pairs: the sign/grid convention against the renderer's exact flow, and every flow
+yaml composed through Hydra (the tasks that read the configured data: tests/tasks/test_flow_eval.py and
+tests/tasks/test_flow_cache.py)."""
 
 from __future__ import annotations
 
@@ -8,10 +9,8 @@ from hydra.utils import instantiate
 from torch.utils.data import default_collate
 
 from fcndepth.augment.warp import backward_warp, photometric_error
-from fcndepth.errors import ConfigError
 from fcndepth.flow.base import check_source_for
 from fcndepth.flow.registry import build_backend, known_backends
-from fcndepth.tasks import run_task
 
 TINY = ["data=virtual_city_tiny", "data.sequences={test: 1}"]
 
@@ -51,28 +50,6 @@ def test_every_backend_lowers_photometric_error(tiny_cfg):
         epe = (flow - batch["flow_gt"]).norm(dim=1, keepdim=True)[valid].mean()
         assert err < 0.75 * err_zero, f"{name}: photometric error {err:.4f} vs zero flow {err_zero:.4f}"
         assert epe < 0.8 * epe_zero, f"{name}: EPE {epe:.2f} px vs zero flow {epe_zero:.2f} px"
-
-
-@pytest.mark.slow
-def test_flow_eval_on_data(tiny_cfg):
-    cfg = tiny_cfg(["task=flow_eval", "task.datasets=[data]", "task.backends=[dis_medium,zero,gt]"])
-    rows = {r["flow"]: r for r in run_task(cfg)["rows"]}
-    assert rows["gt"]["epe_px"] == 0.0 and rows["gt"]["fl_pct"] == 0.0
-    assert rows["dis_medium"]["epe_px"] < 0.6 * rows["zero"]["epe_px"]
-    assert rows["zero"]["n_pairs"] == 3
-
-
-@pytest.mark.slow
-def test_flow_cache_task(tiny_cfg, tmp_path):
-    cfg = tiny_cfg(["task=flow_cache", "flow=tvl1_cached", "flow.backend.num_warp=1", "flow.backend.num_iter=2",
-                    "task.splits=[test]"])
-    first = run_task(cfg)
-    assert first["counts"]["test"] == {"pairs": 3, "computed": 3, "reused": 0}
-    assert run_task(cfg)["counts"]["test"] == {"pairs": 3, "computed": 0, "reused": 3}
-    with pytest.raises(ConfigError, match="needs a cached flow backend"):
-        run_task(tiny_cfg(["task=flow_cache", "flow=dis"]))
-    with pytest.raises(ConfigError, match=r"task.splits: \['dev'\] not in the data's splits"):
-        run_task(tiny_cfg(["task=flow_cache", "flow=tvl1_cached", "task.splits=[dev]"]))
 
 
 def test_every_flow_yaml_composes(compose_cfg):

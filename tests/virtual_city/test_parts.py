@@ -1,4 +1,4 @@
-"""World generation, trajectories, effects, noise, classes, the benchmark and realism tasks."""
+"""World generation, trajectories, effects, noise, classes, the realism statistics (the tasks: tests/tasks/)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import pytest
 import torch
 
 from fcndepth.errors import ConfigError
-from fcndepth.tasks import run_task
 from fcndepth.virtual_city import classes as C
 from fcndepth.virtual_city.effects import EffectsConfig, apply_camera, apply_haze, sample_effects
 from fcndepth.virtual_city.noise import noise2
@@ -126,14 +125,3 @@ class TestRealism:
         stats = city_stats(folder, "train", pixels)
         assert stats["frames"] == 2 and 0.35 < stats["horizon_row"] < 0.6
         assert abs(sum(stats[k] for k in depth_bin_names()) - 1) < 1e-9
-
-
-@pytest.mark.slow
-class TestBenchRender:
-    def test_prints_table(self, compose_cfg, capsys):
-        cfg = compose_cfg(["task=bench_render", "task.sizes=[[32,96]]", "task.frames=2", "task.warmup=0",
-                           "task.workers=1"])
-        result = run_task(cfg)
-        row = result["rows"][0]
-        assert row["objects_200m"] >= 200 and row["fps"] > 0 and row["objects_tested"] > 0
-        assert "| 32 | 96 |" in capsys.readouterr().out

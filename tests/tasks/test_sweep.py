@@ -1,5 +1,5 @@
-"""The corruption sweep: condition parsing, the engine against the evaluation loop, determinism, bad input,
-and (with the virtual-city data) the task end to end, including a two-job joblib multirun."""
+"""``task=sweep``: condition parsing, the engine against the evaluation loop, determinism, bad input, and (with the
+virtual-city data) the task end to end, including a two-job joblib multirun."""
 
 from __future__ import annotations
 
@@ -9,11 +9,13 @@ import pytest
 import torch
 
 from fcndepth.errors import ConfigError
-from fcndepth.eval.metrics import METRIC_NAMES, DepthEvaluator
+from fcndepth.eval.formulas import METRIC_NAMES
+from fcndepth.eval.metrics import DepthEvaluator
 from fcndepth.eval.sweep import Condition, SweptModel, parse_conditions, result_rows, run_sweep
 from fcndepth.evaluation import evaluate_model, make_loader
 from fcndepth.flow.dis import DISFlow
 from fcndepth.flow.normalize import FlowNormalization
+from tests.tasks.helpers import TINY
 from tests.training_helpers import PairDataset, small_model
 
 BLUR = {"name": "gaussian_blur", "param": "radius_px", "values": [0, 1, 3], "column": "blur_radius_px",
@@ -208,48 +210,8 @@ class TestRunSweep:
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# The task end to end on the tiny virtual city, with the default model trained once (1 epoch) and cached.
-
-TINY = ["data=virtual_city_tiny", "model=fcn_flow_small", "trainer.epochs=1", "trainer.batch_size=2",
-        "trainer.progress=false", "task.progress=false"]
-
-
-@pytest.fixture(scope="module")
-def composer(tmp_path_factory):
-    """Return ``compose(overrides, experiment, base) -> cfg`` on the tiny data, and the module's folder."""
-    from hydra import initialize_config_module
-    from hydra.core.global_hydra import GlobalHydra
-    from omegaconf import open_dict
-
-    from tests.hydra_helpers import compose_run
-
-    root = tmp_path_factory.mktemp("sweep")
-    runs = iter(range(1000))
-
-    def _compose(overrides=(), experiment="blur_sweep", base=TINY):
-        if not GlobalHydra.instance().is_initialized():
-            initialize_config_module(config_module="fcndepth.conf", version_base="1.3")
-        extra = [f"+experiment={experiment}"] if experiment else []
-        cfg = compose_run([*extra, *base, *overrides])
-        with open_dict(cfg):
-            cfg.paths.data_dir = str(root / "data")
-            cfg.paths.log_dir = str(root / "logs")
-            cfg.paths.output_dir = str(root / "runs" / str(next(runs)))
-        return cfg
-
-    GlobalHydra.instance().clear()
-    yield _compose, root
-    GlobalHydra.instance().clear()
-
-
-@pytest.fixture(scope="module")
-def tiny(composer):
-    """Return ``(compose, ckpt, root)`` with the default model of the tiny config trained once (1 epoch), cached."""
-    from fcndepth.tasks.sweep import default_checkpoint
-
-    compose, root = composer
-    return compose, default_checkpoint(compose()), root
-
+# The task end to end on the tiny virtual city, with the default model trained once (1 epoch) and cached
+# (the fixtures ``composer`` and ``tiny`` of tests/tasks/conftest.py).
 
 def _run(cfg):
     from fcndepth.tasks import run_task
@@ -398,14 +360,6 @@ class TestBadInput:
         with pytest.raises(ValueError, match="checkpoint not found: /nonexistent.pt"):
             _run(compose(["ckpt=/nonexistent.pt", "task.references=[]"]))
 
-    def test_aggregate_missing_and_unset_folder(self, composer, tmp_path):
-        compose, _ = composer
-        with pytest.raises(ValueError, match="multirun folder not found"):
-            _run(compose(["task=aggregate", f"path={tmp_path / 'nope'}"], experiment=None, base=()))
-        with pytest.raises(ValueError, match="task=aggregate needs the multirun folder"):
-            _run(compose(["task=aggregate"], experiment=None, base=()))
-        with pytest.raises(ValueError, match="holds no job folders"):
-            _run(compose(["task=aggregate", f"path={tmp_path}"], experiment=None, base=()))
 
 
 def _cli(args, cwd):
@@ -457,52 +411,6 @@ class TestMultirun:
         assert summary[1]["variant"] == "task.split=nosuchsplit"
         assert summary[1]["status"].startswith("missing: failed: ConfigError: task.split")
         assert "job 1 (`task.split=nosuchsplit`): failed" in (sweep_dir / "report.md").read_text()
-
-
-class TestBenchReference:
-    """The KITTI-C side of task=bench_sweep corrupts with per-image Pillow / numpy: it must match our ops."""
-
-    @pytest.mark.parametrize("entry", ["paper_blur3", "paper_dark", {"name": "gamma", "severities": [4]},
-                                       {"name": "contrast", "severities": [2]}])
-    def test_reference_matches_the_pair_corruption(self, entry):
-        import numpy as np
-
-        from fcndepth.tasks.bench_sweep import reference_op
-
-        cond = parse_conditions([entry])[0][1]
-        image = PairDataset(n=1, height=48, width=64)[0]["image_t"]
-        image_u8 = np.clip(np.rint(image.permute(1, 2, 0).numpy() * 255), 0, 255).astype(np.uint8)
-        ours, _ = cond.build()(image[None], image[None])
-        ref = reference_op(cond)(image_u8).astype(np.float64) / 255.0
-        diff = np.abs(ours[0].permute(1, 2, 0).numpy() - ref)
-        assert diff.mean() < 2.0 / 255 and diff.max() < 12.0 / 255
-
-    def test_no_reference(self):
-        from fcndepth.tasks.bench_sweep import reference_op
-
-        with pytest.raises(ConfigError, match=r"no per-image reference for .fog s1. \(PairFog\)"):
-            reference_op(parse_conditions([{"name": "fog", "severities": [1]}])[0][1])
-
-
-@pytest.mark.slow
-def test_bench_sweep_runs_and_workflows_agree(tiny):
-    compose, ckpt, _ = tiny
-    result = _run(compose([f"ckpt={ckpt}", "task=bench_sweep", "task.max_frames=2",
-                           "task.corruptions=[paper_blur3,paper_dark]"], experiment=None, base=TINY[:-1]))
-    sweep, kittic = result["rows"]
-    assert sweep["frames"] == kittic["frames"] == 2 and sweep["conditions"] == 3
-    assert sweep["frame_conditions_per_s"] == pytest.approx(6 / sweep["total_s"])
-    assert sweep["speedup"] == pytest.approx(kittic["total_s"] / sweep["total_s"])
-    clean = result["agreement"][0]
-    assert clean["condition"] == "clean" and clean["delta1_sweep"] == clean["delta1_kittic"]
-    for row in result["agreement"][1:]:
-        assert row["delta1_sweep"] == pytest.approx(row["delta1_kittic"], abs=0.02)
-
-
-def test_bench_sweep_needs_a_run(tiny):
-    compose, ckpt, _ = tiny
-    with pytest.raises(ConfigError, match=r"task.repeats: expected an integer >= 1, got 0"):
-        _run(compose([f"ckpt={ckpt}", "task=bench_sweep", "task.repeats=0"], experiment=None, base=TINY[:-1]))
 
 
 def test_models_need_distinct_names():

@@ -81,7 +81,7 @@ def test_baselines_left_out(compose_cfg: Callable[..., DictConfig]) -> None:
 @pytest.mark.slow
 def test_benchmark_with_checkpoint_reports_delta(compose_cfg: Callable[..., DictConfig], tmp_path: Path) -> None:
     from fcndepth.tasks.benchmark import run
-    from tests.speed.test_export import META, _checkpoint
+    from tests.tasks.test_export import META, _checkpoint
 
     # A checkpoint at the tiny virtual city's resolution (64×192): δ<1.25 per backend on its test split.
     ckpt = _checkpoint(tmp_path / "ckpt.pt")

@@ -1,32 +1,22 @@
-"""The main job through the real CLI (``python -m fcndepth``) on the tiny virtual city, and task=evaluate errors."""
+"""``task=train_eval``, the main job: through the real CLI (``python -m fcndepth``) on the tiny virtual city (the
+fixture ``tiny_data_dir`` of tests/tasks/conftest.py), and a baseline fitted instead of trained."""
 
 from __future__ import annotations
 
 import csv
 import json
 import math
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 import torch
 from PIL import Image
 
 from fcndepth.checkpoint import load_model
-from fcndepth.errors import CheckpointError, ConfigError
-from fcndepth.eval.metrics import METRIC_NAMES
-from fcndepth.tasks import evaluate
-from tests.training_helpers import cli_env, render_tiny_data, run_cli
+from fcndepth.eval.formulas import METRIC_NAMES
+from tests.training_helpers import run_cli
 
 TINY = ["data=virtual_city_tiny", "model=fcn_flow_small", "trainer=tiny", "trainer.epochs=1", "trainer.progress=false",
         "task.progress=false", "task.num_examples=2", "device=cpu"]
-
-
-@pytest.fixture(scope="module")
-def tiny_data_dir(tmp_path_factory) -> Path:
-    """The tiny virtual city, rendered once for this module's CLI runs."""
-    return render_tiny_data(tmp_path_factory)
 
 
 @pytest.mark.slow
@@ -75,22 +65,6 @@ def test_main_job_writes_every_output_and_evaluate_reproduces_it(tmp_path, tiny_
         assert second["metrics"][col] == pytest.approx(metrics["metrics"][col], rel=1e-6), col
 
 
-class TestEvaluateErrors:
-    def test_needs_a_checkpoint(self, compose_cfg):
-        with pytest.raises(ConfigError, match="task=evaluate needs a checkpoint"):
-            evaluate.run(compose_cfg(["task=evaluate"]))
-
-    def test_missing_checkpoint(self, compose_cfg, tmp_path):
-        with pytest.raises(CheckpointError, match="checkpoint not found: .*nothing.pt"):
-            evaluate.run(compose_cfg(["task=evaluate", f"ckpt={tmp_path / 'nothing.pt'}"]))
-
-    def test_corrupt_checkpoint(self, compose_cfg, tmp_path):
-        bad = tmp_path / "bad.pt"
-        bad.write_bytes(b"\x00" * 100)
-        with pytest.raises(CheckpointError, match="corrupt or unreadable checkpoint .*bad.pt"):
-            evaluate.run(compose_cfg(["task=evaluate", f"ckpt={bad}"]))
-
-
 @pytest.mark.slow
 def test_a_baseline_is_fitted_not_trained_and_evaluates_like_a_model(compose_cfg, tiny_data_dir):
     from fcndepth.tasks import train_eval
@@ -104,42 +78,3 @@ def test_a_baseline_is_fitted_not_trained_and_evaluates_like_a_model(compose_cfg
     # Its own column and the two road references; no second median_depth column.
     assert result["columns"] == ["median_depth", "ground_plane", "street_canyon"]
     assert math.isfinite(result["metrics"]["median_depth"]["delta1"])
-
-
-@pytest.mark.slow
-def test_ctrl_c_saves_and_resume_auto_finishes_the_run(tmp_path, tiny_data_dir):
-    import signal
-    import time
-
-    run = tmp_path / "run"
-    args = ["task=train", "data=virtual_city_tiny", "model=fcn_flow_small", "trainer=tiny", "trainer.epochs=200",
-            "trainer.progress=false", "device=cpu", f"hydra.run.dir={run}"]
-    # A shell starts background jobs with SIGINT ignored, and a child inherits that (Python then installs no
-    # KeyboardInterrupt handler): restore the default so the test also runs under `cmd &` or nohup.
-    proc = subprocess.Popen([sys.executable, "-m", "fcndepth", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, env=cli_env(tmp_path, tiny_data_dir), cwd=tmp_path,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    deadline = time.monotonic() + 180
-    while not (run / "history.json").is_file():  # the first epoch is done
-        assert proc.poll() is None and time.monotonic() < deadline, "training did not start"
-        time.sleep(0.2)
-    proc.send_signal(signal.SIGINT)
-    out, _ = proc.communicate(timeout=60)
-    assert proc.returncode != 0, out[-3000:]
-    assert "interrupted: saved" in out and "trainer.resume=" in out, out[-2000:]
-    saved = load_checkpoint_meta(run / "checkpoints" / "last.pt")
-    assert 1 <= saved["epoch"] < 200
-
-    # Continue in the same folder, asking for one epoch more than were done: it finishes from the checkpoint.
-    more = saved["epoch"] + 1
-    out = run_cli([*args[:4], f"trainer.epochs={more}", *args[5:], "trainer.resume=auto"], tmp_path, tiny_data_dir)
-    assert f"resumed from {run / 'checkpoints' / 'last.pt'}: epoch {saved['epoch']}" in out.stdout
-    final = load_checkpoint_meta(run / "checkpoints" / "last.pt")
-    assert final["epoch"] == more and final["step"] > saved["step"]
-
-
-def load_checkpoint_meta(path: Path) -> dict:
-    from fcndepth.checkpoint import load_checkpoint
-
-    state = load_checkpoint(path)
-    return {"epoch": state["epoch"], "step": state["step"]}

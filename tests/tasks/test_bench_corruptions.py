@@ -1,14 +1,11 @@
-"""``task=bench_corruptions`` end to end on tiny frames; the augment group composed through Hydra."""
+"""``task=bench_corruptions`` end to end on tiny frames, its interleaved timing and its source frame."""
 
 from __future__ import annotations
 
 import csv
 
 import numpy as np
-import torch
-from hydra.utils import instantiate
 
-from fcndepth.augment.training import PairAugment
 from fcndepth.tasks import run_task
 
 
@@ -29,14 +26,6 @@ def test_bench_corruptions_writes_tables(compose_cfg, capsys):
         assert abs(float(r["speedup"]) - float(r["reference_ms"]) / float(r["ours_ms"])) < 1e-6
     assert rows[0]["reference"] == "Pillow GaussianBlur"
     assert "| gaussian_blur | 1 |" in capsys.readouterr().out
-
-
-def test_augment_group_composes_and_instantiates(compose_cfg, images):
-    for option in ("none", "robust"):
-        aug = instantiate(compose_cfg([f"augment={option}"]).augment)
-        assert isinstance(aug, PairAugment)
-        out_t, _ = aug(images, images, depth=None, generator=torch.Generator().manual_seed(0))
-        assert out_t.shape == images.shape
 
 
 def test_timings_alternate_between_ours_and_the_reference():

@@ -25,7 +25,7 @@ from fcndepth.checkpoint import load_model
 from fcndepth.data.folder import default_intrinsics
 from fcndepth.depth_outputs import colorize_depth, colour_bar, contact_sheet, depth_norm
 from fcndepth.errors import CheckpointError, ConfigError, DataError, ShapeError
-from fcndepth.eval.metrics import BOUNDARY_METRIC_NAMES, PIXEL_METRIC_NAMES
+from fcndepth.eval.formulas import BOUNDARY_METRIC_NAMES, PIXEL_METRIC_NAMES
 from fcndepth.eval.obstacles import ObstacleRegion
 from fcndepth.flow.normalize import FlowNormalization
 from fcndepth.inference import predict_depth
