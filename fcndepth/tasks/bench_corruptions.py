@@ -2,7 +2,7 @@
 
 Both sides corrupt the same frames in the same run: ours as one call of the pair corruption on ``batch_size``
 images (``batch_size / 2`` pairs) on ``cfg.device``, the reference one uint8 image at a time with Pillow, numpy,
-OpenCV or scikit-image (``fcndepth.augment.reference``); a function corruption whose yaml names no reference is
+OpenCV or scikit-image (``fcndepth.speed.references``); a function corruption whose yaml names no reference is
 timed alone, its row saying "no reference". Timings are the best and the median of ``repeats`` calls after a
 warm-up; on a shared machine they are noisy, and the best is the more reproducible.
 """
@@ -22,12 +22,12 @@ from omegaconf import DictConfig
 from PIL import Image
 from tqdm import tqdm
 
-from fcndepth.augment.reference import has_reference, reference_for
 from fcndepth.augment.registry import build_corruption, corruption_spec, known_corruptions, severity_params
 from fcndepth.augment.weather import plasma_field
 from fcndepth.device import resolve_device
 from fcndepth.errors import ConfigError, DataError
 from fcndepth.eval.tables import to_markdown, write_tables
+from fcndepth.speed.references import has_reference, reference_for
 from fcndepth.tasks import output_dir
 
 log = logging.getLogger(__name__)

@@ -32,12 +32,12 @@ from omegaconf import DictConfig
 from PIL import Image
 from torch.utils.data import Dataset, Subset
 
-from fcndepth.augment.reference import PerImage
 from fcndepth.errors import ConfigError
 from fcndepth.eval.sweep import Condition, SweepOutcome, SweptModel, parse_conditions, run_sweep
 from fcndepth.eval.tables import to_markdown, write_tables
 from fcndepth.eval_setup import EvalContext
 from fcndepth.io.png import read_rgb
+from fcndepth.speed.references import PerImage
 from fcndepth.tasks import output_dir
 from fcndepth.tasks.sweep import swept_context, swept_model
 
@@ -50,8 +50,8 @@ def reference_op(condition: Condition) -> PerImage:
     Raises:
         ConfigError: for a corruption without a per-image reference here.
     """
-    from fcndepth.augment.reference import frame_only, reference_for
     from fcndepth.augment.registry import build_corruption
+    from fcndepth.speed.references import frame_only, reference_for
 
     c = build_corruption(condition.corruption, severity=condition.severity, **dict(condition.params))
     if not frame_only(c):

@@ -17,11 +17,11 @@ from omegaconf import OmegaConf
 
 from fcndepth.augment import registry
 from fcndepth.augment.pair import PairFunction
-from fcndepth.augment.reference import frame_only, has_reference, reference_for
 from fcndepth.augment.registry import build_corruption, known_corruptions, severity_params
 from fcndepth.augment.training import PairAugment
 from fcndepth.errors import ConfigError, ShapeError
 from fcndepth.options import load, options
+from fcndepth.speed.references import frame_only, has_reference, reference_for
 from fcndepth.tasks import run_task
 from tests.augment.conftest import to_tensor
 

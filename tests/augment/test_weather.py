@@ -106,7 +106,7 @@ class TestRainSnow:
 def test_the_benchmark_fog_reference_grows_a_fractal_per_image():
     """The per-image numpy fog reference of task=bench_corruptions: a diamond-square field in [0, 1], seeded,
     fresh for each image, rougher with a larger roughness."""
-    from fcndepth.augment.reference import plasma_numpy
+    from fcndepth.speed.references import plasma_numpy
 
     a = plasma_numpy(94, 311, 0.5, np.random.default_rng(0))
     assert a.shape == (94, 311) and a.dtype == np.float32 and a.min() == 0.0 and a.max() == 1.0

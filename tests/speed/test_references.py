@@ -10,9 +10,9 @@ import pytest
 
 from fcndepth.augment.pair import PairCorruption, PairFunction
 from fcndepth.augment.photometric import gamma_correct
-from fcndepth.augment.reference import REFERENCES, frame_only, has_reference, reference_for
 from fcndepth.augment.registry import build_corruption
 from fcndepth.errors import ConfigError
+from fcndepth.speed.references import REFERENCES, frame_only, has_reference, reference_for
 
 CORRUPTIONS = sorted(p.stem for p in (Path(__file__).resolve().parents[2] / "conf" / "corruption").glob("*.yaml"))
 

@@ -1,9 +1,10 @@
 """Per-image CPU reference implementations (Pillow, numpy, OpenCV, scikit-image) for the speed benchmark.
 
 Each reference takes one (H, W, 3) uint8 frame and returns the corrupted uint8 frame, as a per-image pipeline in
-the style of ImageNet-C would. They time the same operation as the batched ops of this package; they are not
-used by the ops themselves. A :class:`~fcndepth.augment.pair.PairFunction` corruption names its own (``reference:``
-in its yaml), or has none.
+the style of ImageNet-C would. They time the same operation as the batched ops of ``fcndepth.augment``
+(``task=bench_corruptions``, ``task=bench_sweep``); the ops never use them, and they live with the other
+developer tools in ``fcndepth.speed``. A :class:`~fcndepth.augment.pair.PairFunction` corruption names its own
+(``reference:`` in its yaml), or has none.
 """
 
 from __future__ import annotations
