@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import doctest
-import re
 import sys
 import types
 from collections.abc import Iterator
@@ -24,22 +23,17 @@ from fcndepth.options import load, options
 from fcndepth.speed.references import frame_only, has_reference, reference_for
 from fcndepth.tasks import run_task
 from tests.augment.conftest import to_tensor
+from tests.doc_examples import PAGE
+from tests.doc_examples import example_blocks as doc_example_blocks
 
-PAGE = Path(__file__).resolve().parents[2] / "docs" / "interfaces.md"
 SECTION = "## A new corruption: one function plus one yaml"
 NAME = "posterize"
 UNREFERENCED = "posterize_unreferenced"  # the same yaml without its reference line
 
 
 def example_blocks() -> dict[str, str]:
-    """Return the section's ```python and ```yaml blocks, by language (exactly one of each)."""
-    text = PAGE.read_text(encoding="utf-8")
-    assert SECTION in text, f"{PAGE} has no section {SECTION!r}"
-    body = text.split(SECTION, 1)[1].split("\n## ", 1)[0]
-    blocks = re.findall(r"^```(\w+)\n(.*?)^```$", body, flags=re.S | re.M)
-    languages = [lang for lang, _ in blocks]
-    assert sorted(languages) == ["python", "yaml"], languages
-    return dict(blocks)
+    """Return the section's ```python and ```yaml blocks, by language."""
+    return doc_example_blocks(SECTION)
 
 
 @pytest.fixture

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 import sys
 import types
 from pathlib import Path
@@ -16,20 +15,15 @@ from fcndepth.errors import ShapeError
 from fcndepth.losses import LogRMSELoss
 from fcndepth.models.layers import Encoder
 from fcndepth.models.protocol import DepthModel
+from tests.doc_examples import PAGE
+from tests.doc_examples import example_blocks as doc_example_blocks
 
-PAGE = Path(__file__).resolve().parents[2] / "docs" / "interfaces.md"
 SECTION = "## A new architecture: one module plus one yaml"
 
 
 def example_blocks() -> dict[str, str]:
-    """Return the section's ```python and ```yaml blocks, by language (exactly one of each)."""
-    text = PAGE.read_text(encoding="utf-8")
-    assert SECTION in text, f"{PAGE} has no section {SECTION!r}"
-    body = text.split(SECTION, 1)[1].split("\n## ", 1)[0]
-    blocks = re.findall(r"^```(\w+)\n(.*?)^```$", body, flags=re.S | re.M)
-    languages = [lang for lang, _ in blocks]
-    assert sorted(languages) == ["python", "yaml"], languages
-    return dict(blocks)
+    """Return the section's ```python and ```yaml blocks, by language."""
+    return doc_example_blocks(SECTION)
 
 
 @pytest.fixture
