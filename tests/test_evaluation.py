@@ -87,7 +87,7 @@ class TestEvaluateModel:
         assert got == pytest.approx(ev.compute(), rel=1e-6)
 
     def test_flow_sees_the_loaded_frames(self):
-        # Corrupted frames are the sweep's loop (tests/test_sweep.py checks that flow is computed from them).
+        # Corrupted frames are the sweep's loop (tests/tasks/test_sweep.py checks that flow is computed from them).
         seen = []
 
         def spy(image_t, image_prev, batch=None):
