@@ -16,6 +16,7 @@ from kornia.augmentation import RandomRain, RandomSnow
 from kornia.contrib import diamond_square
 from torch import nn
 
+from fcndepth.augment._cpu import small_convolutions
 from fcndepth.augment._cpu import weather as _cpu
 from fcndepth.augment._cpu.fused import eligible as _cpu_eligible
 from fcndepth.augment.params import check_layout, check_range, per_sample
@@ -130,18 +131,11 @@ def plasma_field(
     dev = generator.device if generator is not None else like.device
     draw = functools.partial(torch.rand, generator=generator)
     small = (max(2, -(-height // FIELD_REDUCTION)), max(2, -(-width // FIELD_REDUCTION)))
-    # kornia grows the fractal with single-channel 3x3 convolutions, for which oneDNN's set-up dominates on the
-    # CPU: torch's own convolution is faster there (docs/performance.md) and gives the same field to 3e-7 (tested).
-    # (torch.backends.mkldnn.flags would also reset the TF32 setting, which warns on every call.)
-    onednn = torch.backends.mkldnn.enabled
-    torch.backends.mkldnn.enabled = False
-    try:
+    with small_convolutions(dev):
         field = diamond_square(
             (batch, 1, *small), roughness=roughness, random_fn=draw, normalize_range=(0.0, 1.0), device=dev,
             dtype=like.dtype,
         ).to(like.device)
-    finally:
-        torch.backends.mkldnn.enabled = onednn
     if small != (height, width):
         field = F.interpolate(field, size=(height, width), mode="bilinear", align_corners=False)
     return field.clamp(0.0, 1.0)

@@ -14,7 +14,37 @@ of the input rides in the engine's own pass over the data, the docstring says so
 - :mod:`.blur`, :mod:`.photometric`, :mod:`.noise`, :mod:`.digital`, :mod:`.weather`: each op's engine on the
   two above (and libjpeg, OpenCV's HLS conversions, direct streak drawing), with the op-specific predicates.
 - :mod:`.poisson`: Poisson draws in independently seeded chunks.
+- :func:`small_convolutions` (here): not an engine but the one setting a plain path runs under on the CPU,
+  oneDNN off around kornia's tiny convolutions in the fog's plasma field.
 
 Per-image and per-plane work runs in the shared thread pool (:func:`fcndepth.speed.threads.thread_map`). What
 each engine measured against the plain path is in docs/performance.md ("Where the CPU speed code lives").
 """
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+
+import torch
+
+
+@contextlib.contextmanager
+def small_convolutions(device: torch.device) -> Iterator[None]:
+    """Run the body with oneDNN off when ``device`` is the CPU (elsewhere: as it is); restore the setting after.
+
+    kornia grows the fog's plasma fractal with single-channel 3×3 convolutions, for which oneDNN's set-up
+    dominates on the CPU, where torch's own convolution gives the same field (to 1e-6, tested in
+    tests/augment/test_weather.py) 3-4 times as fast
+    (docs/performance.md). The switch is process-wide for as long as the body runs.
+    ``torch.backends.mkldnn.flags`` is not used: it also resets the TF32 setting, which warns on every call.
+    """
+    if torch.device(device).type != "cpu":
+        yield
+        return
+    onednn = torch.backends.mkldnn.enabled
+    torch.backends.mkldnn.enabled = False
+    try:
+        yield
+    finally:
+        torch.backends.mkldnn.enabled = onednn

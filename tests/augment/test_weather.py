@@ -5,6 +5,8 @@ The tests against the formulas run on every ``device`` (tests/augment/conftest.p
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 import torch
@@ -120,3 +122,34 @@ def test_the_benchmark_fog_reference_grows_a_fractal_per_image():
     smooth = np.mean([roughness(plasma_numpy(64, 64, 0.4, np.random.default_rng(s))) for s in range(5)])
     rough = np.mean([roughness(plasma_numpy(64, 64, 0.8, np.random.default_rng(s))) for s in range(5)])
     assert rough > 2 * smooth
+
+
+class TestSmallConvolutions:
+    """The fog field's oneDNN switch: scoped to the CPU and to its body, and the field it gives is oneDNN's."""
+
+    def test_scoped_and_restored(self) -> None:
+        from fcndepth.augment._cpu import small_convolutions
+
+        before = torch.backends.mkldnn.enabled
+        with small_convolutions(torch.device("cpu")):
+            assert torch.backends.mkldnn.enabled is False
+        assert torch.backends.mkldnn.enabled == before
+        with pytest.raises(RuntimeError, match="inside"), small_convolutions(torch.device("cpu")):
+            raise RuntimeError("inside")
+        assert torch.backends.mkldnn.enabled == before
+        with small_convolutions(torch.device("meta")):  # not the CPU: left as it is
+            assert torch.backends.mkldnn.enabled == before
+
+    def test_the_field_matches_onednns(self) -> None:
+        from kornia.contrib import diamond_square
+
+        from fcndepth.augment._cpu import small_convolutions
+
+        def grow() -> torch.Tensor:
+            draw = functools.partial(torch.rand, generator=torch.Generator().manual_seed(5))
+            return diamond_square((2, 1, 33, 97), roughness=0.5, random_fn=draw, normalize_range=(0.0, 1.0))
+
+        with_onednn = grow()
+        with small_convolutions(torch.device("cpu")):
+            without = grow()
+        torch.testing.assert_close(without, with_onednn, rtol=0, atol=1e-6)
