@@ -138,42 +138,6 @@ class DepthEvaluator:
         self.records.extend(new)
         return new
 
-    # The settings read as the evaluator's own attributes (callers read ``evaluator.max_depth_m``).
-    @property
-    def min_depth_m(self) -> float:
-        """Return ``settings.min_depth_m``."""
-        return self.settings.min_depth_m
-
-    @property
-    def max_depth_m(self) -> float:
-        """Return ``settings.max_depth_m``."""
-        return self.settings.max_depth_m
-
-    @property
-    def crop(self) -> str:
-        """Return ``settings.crop``."""
-        return self.settings.crop
-
-    @property
-    def median_scaling(self) -> bool:
-        """Return ``settings.median_scaling``."""
-        return self.settings.median_scaling
-
-    @property
-    def averaging(self) -> str:
-        """Return ``settings.averaging``."""
-        return self.settings.averaging
-
-    @property
-    def boundary_theta_px(self) -> float:
-        """Return ``settings.boundary_theta_px``."""
-        return self.settings.boundary_theta_px
-
-    @property
-    def boundary_min_valid(self) -> float:
-        """Return ``settings.boundary_min_valid``."""
-        return self.settings.boundary_min_valid
-
     @property
     def n_images(self) -> int:
         """Return the number of images with at least one counted pixel."""

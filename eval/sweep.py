@@ -258,7 +258,7 @@ def _repeat_batch(batch: Mapping[str, Any], times: int) -> Mapping[str, Any]:
 
 def _counted(evaluator: Any, batch: Mapping[str, Any], gathered: dict[tuple[Any, ...], Any]) -> Any:
     """Return the batch's counted ground-truth pixels for ``evaluator``'s protocol, gathering them once."""
-    key = (evaluator.min_depth_m, evaluator.max_depth_m, evaluator.crop)
+    key = evaluator.settings.counting
     if key not in gathered:
         gathered[key] = evaluator.count(batch["depth"], batch["valid"])
     return gathered[key]

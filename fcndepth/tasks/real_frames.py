@@ -108,7 +108,7 @@ def evaluate_real_frames(
     figure = None
     if examples.examples:
         figure = qualitative_grid(examples.examples, out / "figures" / "qualitative_real.png",
-                                  max_depth_m=float(evaluator.max_depth_m),
+                                  max_depth_m=float(evaluator.settings.max_depth_m),
                                   min_depth_m=max(float(meta["min_depth_m"]), 0.5), title=f"{name}, real frames")
     return RealFrameResults(results, caption, records, figure, facts,
                             obstacles.results if obstacles is not None else None)

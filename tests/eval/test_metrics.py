@@ -156,8 +156,9 @@ class TestApi:
             1e-3, 80.0, "garg", True, "pooled")
         assert (p["boundary_theta_px"], p["boundary_min_valid"]) == (10.0, 0.5)
         assert ev.settings == Protocol(1e-3, 80.0, "garg", True, "pooled") and p == ev.settings.to_dict()
-        assert (ev.min_depth_m, ev.max_depth_m, ev.crop, ev.median_scaling, ev.averaging, ev.boundary_theta_px,
-                ev.boundary_min_valid) == (1e-3, 80.0, "garg", True, "pooled", 10.0, 0.5)
+        s = ev.settings
+        assert (s.min_depth_m, s.max_depth_m, s.crop, s.median_scaling, s.averaging, s.boundary_theta_px,
+                s.boundary_min_valid) == (1e-3, 80.0, "garg", True, "pooled", 10.0, 0.5)
         assert ev.describe() == ("depth 0.001-80 m, Garg crop, median scaling, pooled over pixels, "
                                  "boundary errors theta 10 px where >= 50% valid")
 
