@@ -20,6 +20,10 @@ from fcndepth.io.atomic import atomic_path, read_json
 
 COLUMNS = ("run", "model", "train_frames", "images_seen", "train_minutes", "synthetic_delta1", "car_delta1",
            "real_delta1", "real_abs_rel", "real_si_log", "real_ground_plane_delta1")
+# Added by ``task=compare_runs task.latency.enabled=true``: each run's best.pt timed at batch 1.
+LATENCY_COLUMNS = ("resolution", "latency_ms", "fps", "latency_backend")
+# The paper's speed claim (Mancini et al., IROS 2016): about 300 frames/s on a Tesla K40.
+PAPER_HZ = 300.0
 
 
 def run_row(folder: Path, label: str | None = None) -> dict[str, Any]:
@@ -77,6 +81,37 @@ def comparison_figure(rows: Sequence[dict[str, Any]], path: Path) -> Path:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8, loc="lower right")
     fig.suptitle("Depth accuracy against training, trained on the virtual city only")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    return path
+
+
+def latency_figure(rows: Sequence[dict[str, Any]], path: Path, machine: str) -> Path:
+    """Write real-frame δ<1.25 against batch-1 latency (log axis), the paper's 300 Hz marked; return ``path``.
+
+    ``rows`` need ``latency_ms`` and ``real_delta1``; ``machine`` names the CPU in the title.
+    """
+    fig = Figure(figsize=(7.5, 4.6))
+    ax = fig.subplots()
+    pts = [r for r in rows if not (math.isnan(r.get("latency_ms", math.nan)) or math.isnan(r["real_delta1"]))]
+    ax.scatter([r["latency_ms"] for r in pts], [r["real_delta1"] for r in pts], marker="o", zorder=3,
+               label="network (real KITTI frames)")
+    for r in pts:
+        ax.annotate(f"{r['run']} ({r['model']})", (r["latency_ms"], r["real_delta1"]), textcoords="offset points",
+                    xytext=(4, 4), fontsize=7)
+    ax.axvline(1000.0 / PAPER_HZ, color="tab:red", linestyle=":",
+               label=f"paper: about {PAPER_HZ:.0f} Hz ({1000.0 / PAPER_HZ:.2f} ms) on a Tesla K40")
+    flat = [r["real_ground_plane_delta1"] for r in rows if not math.isnan(r["real_ground_plane_delta1"])]
+    if flat:
+        ax.axhline(flat[0], color="grey", linestyle="--", label="flat road (ground_plane)")
+    ax.set_xscale("log")
+    ax.set_xlabel("batch-1 latency of the network (ms, log scale; fastest backend of each)")
+    ax.set_ylabel("δ < 1.25 on real frames")
+    ax.set_title(f"Accuracy against speed, trained on the virtual city only\n{machine}", fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:

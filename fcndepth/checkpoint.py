@@ -64,10 +64,29 @@ UNHASHED_TRAINER_KEYS = ("resume", "overwrite", "num_workers", "progress", "chec
 UNHASHED_DATA_KEYS = ("root", "cache_dir", "data_dir", "workers", "num_workers", "device", "auto_prepare")
 # Options added after runs were trained without them, with the value that changes nothing: a key holding it is
 # left out of the hash, so a run started before the option existed still resumes with the newer yaml.
+# A dotted key names an option inside a nested section (``data.world.closed_street_fraction``).
 NEUTRAL_KEYS = {
     "model": {"road_anchor": False},
     "trainer": {"zoom_prob": 0.0, "max_zoom": 1.3},
+    "data": {"world.closed_street_fraction": 0.0, "world.approach_fraction": 0.0},
 }
+
+
+def _drop_neutral(section: dict, neutral: dict[str, Any]) -> dict:
+    """Return ``section`` without the (possibly dotted) keys of ``neutral`` that hold their neutral value."""
+    out = dict(section)
+    for dotted, value in neutral.items():
+        *parents, key = dotted.split(".")
+        node = out
+        for parent in parents:
+            if not isinstance(node.get(parent), dict):
+                break
+            node[parent] = dict(node[parent])
+            node = node[parent]
+        else:
+            if key in node and node[key] == value:
+                del node[key]
+    return out
 
 
 def config_hash(cfg: DictConfig | Mapping[str, Any], exclude: tuple[str, ...] = ()) -> str:
@@ -86,7 +105,7 @@ def config_hash(cfg: DictConfig | Mapping[str, Any], exclude: tuple[str, ...] = 
         picked["data"] = {k: v for k, v in picked["data"].items() if k not in UNHASHED_DATA_KEYS}
     for section, neutral in NEUTRAL_KEYS.items():
         if isinstance(picked.get(section), dict):
-            picked[section] = {k: v for k, v in picked[section].items() if k not in neutral or v != neutral[k]}
+            picked[section] = _drop_neutral(picked[section], neutral)
     for entry in exclude:
         section, key = entry.split(".", 1)
         if isinstance(picked.get(section), dict):

@@ -435,3 +435,25 @@ def test_paper_robustness_end_to_end(cli_root):
     assert _ours(table, "paper: blur radius 3") == [0.244, 0.525, 0.741, 8.126, 0.606, 0.209]
     # The job folder keeps the sweep's own paper-layout table (metric rows x condition columns).
     assert (out / "0" / "tables" / "paper_table.md").is_file()
+
+
+@pytest.mark.slow
+def test_flow_is_free_end_to_end(cli_root):
+    out, proc = _experiment(cli_root, "flow_is_free", ["data=virtual_city_tiny", "model=fcn_flow_small",
+                                                       "task.references=[]"])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = {r["variant"]: r for r in json.loads((out / "aggregate_summary.json").read_text())["rows"]}
+    assert sorted(summary) == ["flow=dis", "flow=gt", "flow=zero"]
+    assert all(r["status"] == "ok" and r["conditions"] == 20 for r in summary.values())
+    flows = {}
+    for job in ("0", "1", "2"):
+        rows = [r for r in _job_rows(out / job) if r["role"] == "model"]
+        assert [r["condition"] for r in rows][:4] == ["clean", "paper_blur3", "paper_blur10", "paper_dark"]
+        flows[job] = {r["flow"] for r in rows}
+    assert flows == {"0": {"dis (recomputed from the corrupted frames)"}, "1": {"gt (ground truth, NOT corrupted)"},
+                     "2": {"zero (the same under every corruption: no motion cue)"}}
+    # Each job's summary is its own sweep's clean row.
+    clean = {job: next(r for r in _job_rows(out / job) if r["role"] == "model" and r["condition"] == "clean")
+             for job in ("0", "1", "2")}
+    for job, variant in (("0", "flow=dis"), ("1", "flow=gt"), ("2", "flow=zero")):
+        assert summary[variant]["delta1_clean"] == pytest.approx(clean[job]["delta1"])

@@ -38,6 +38,10 @@ world:
   parked_car_density: 0.55
   street_tree_density: 0.7
   overhead_per_km: 1.5
+  # Share of road segments closed by a building across the street (dead ends, T-junctions), and of car
+  # sequences that drive towards one and stop 4-30 m short of its façade (docs/virtual_city.md).
+  closed_street_fraction: 0.0
+  approach_fraction: 0.0
 # Image effects, drawn per sequence and recorded in meta.json (fcndepth/virtual_city/effects.py).
 effects:
   haze_prob: 0.5

@@ -85,10 +85,12 @@ class FlowBackend:
     Attributes:
         name: the backend's name (the yaml's name in ``conf/flow``).
         needs_batch: True when the backend reads the batch (``gt``), not the frames.
+        reads_frames: False when the flow does not depend on the frames at all (``zero``).
     """
 
     name: str = "base"
     needs_batch: bool = False
+    reads_frames: bool = True
 
     def settings(self) -> dict[str, Any]:
         """Return the settings that change the flow this backend computes (for :meth:`config_key`)."""

@@ -20,6 +20,7 @@ class ZeroFlow(FlowBackend):
     """
 
     name = "zero"
+    reads_frames = False
 
     def _compute(
         self, image_t: torch.Tensor, image_prev: torch.Tensor, batch: Mapping[str, Any] | None

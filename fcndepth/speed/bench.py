@@ -15,6 +15,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from fcndepth.errors import ConfigError
 from fcndepth.speed.backends import PRECISIONS, Runner, Skipped, prepare_backend
 from fcndepth.speed.export import max_rel_diff
 from fcndepth.speed.flops import count_flops, count_params
@@ -127,3 +128,34 @@ def benchmark_cell(
             if isinstance(row.get("delta1"), float):
                 row["delta1_change"] = row["delta1"] - reference_delta
     return rows, (best[1] if best else None)
+
+
+def best_latency(model: nn.Module, height: int, width: int, backends: Sequence[str], runs: int, warmup: int,
+                 threads: int) -> dict[str, Any]:
+    """Return the batch-1 latency of ``model`` at ``height`` × ``width`` on the fastest of ``backends``.
+
+    The network alone, as in the benchmark's rows (input already in the backend's layout; no flow, no data
+    loading). Returns ``{"latency_ms", "fps", "backend", "skipped"}``: the median of ``runs`` timed calls of the
+    fastest backend that runs here, and ``{name: reason}`` for those that do not.
+
+    Raises:
+        ConfigError: on an unknown backend name or when none of ``backends`` runs here.
+    """
+    model = model.eval()
+    example = torch.rand(1, int(model.in_channels), height, width, generator=torch.Generator().manual_seed(0))
+    best: dict[str, Any] | None = None
+    skipped: dict[str, str] = {}
+    for name in backends:
+        runner = prepare_backend(name, model, example, threads)
+        if isinstance(runner, Skipped):
+            skipped[name] = runner.reason
+            continue
+        x = runner.convert_input(example)
+        timing = time_calls(lambda runner=runner, x=x: runner(x), runs=runs, warmup=warmup)
+        if best is None or timing.median_ms < best["latency_ms"]:
+            best = {"latency_ms": timing.median_ms, "fps": timing.fps, "backend": name}
+        del runner
+        gc.collect()
+    if best is None:
+        raise ConfigError(f"latency: none of the backends {list(backends)} runs here: {skipped}")
+    return {**best, "skipped": skipped}

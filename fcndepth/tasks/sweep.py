@@ -103,6 +103,8 @@ def default_checkpoint(cfg: DictConfig) -> Path:
 def _flow_text(backend: Any) -> str:
     if getattr(backend, "needs_batch", False):
         return f"{backend.name} (ground truth, NOT corrupted)"
+    if not getattr(backend, "reads_frames", True):
+        return f"{backend.name} (the same under every corruption: no motion cue)"
     return f"{backend.name} (recomputed from the corrupted frames)"
 
 

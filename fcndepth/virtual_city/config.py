@@ -17,6 +17,9 @@ from fcndepth.virtual_city.world import WorldConfig
 # Bump when the renderer's output changes for the same config, so stale folders are never reused
 # (3: instance/*.png, the object instance ids, written beside the class ids).
 RENDERER_VERSION = 3
+# World options added after sets were rendered without them, with the value that changes nothing: left out of
+# the hash at that value, so those sets keep their folder name.
+NEUTRAL_WORLD = {"closed_street_fraction": 0.0, "approach_fraction": 0.0}
 
 
 @dataclass
@@ -82,6 +85,7 @@ class GeneratorConfig:
     def to_dict(self) -> dict:
         """Return the config as plain JSON-ready values (with the renderer version)."""
         out = asdict(self)
+        out["world"] = {k: v for k, v in out["world"].items() if k not in NEUTRAL_WORLD or v != NEUTRAL_WORLD[k]}
         out["renderer_version"] = RENDERER_VERSION
         return out
 

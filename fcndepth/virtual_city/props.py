@@ -16,6 +16,7 @@ from fcndepth.virtual_city.world import (
     GLASS,
     METAL,
     SIGN,
+    Closure,
     PrimitiveList,
     RoadGrid,
     WorldConfig,
@@ -28,12 +29,15 @@ class _Road:
     """One road of the grid: maps (along, across, z) boxes to world boxes."""
 
     def __init__(self, along_y: bool, centre: float, half: float, sidewalk: float,
-                 crossings: list[tuple[float, float]]) -> None:
+                 crossings: list[tuple[float, float]], closed: list[tuple[float, float]] = ()) -> None:
         self.along_y, self.centre, self.half, self.sidewalk = along_y, centre, half, sidewalk
         self.crossings = crossings  # (centre, half extent incl. sidewalk) of the crossing roads
+        self.closed = list(closed)  # (lo, hi) along the road of the buildings across it
 
     def near_crossing(self, along: float, margin: float) -> bool:
-        return any(abs(along - c) < h + margin for c, h in self.crossings)
+        """Return True near a crossing road or inside (or within ``margin`` of) a building across this one."""
+        return any(abs(along - c) < h + margin for c, h in self.crossings) or \
+            any(lo - margin < along < hi + margin for lo, hi in self.closed)
 
     def box(self, prims: PrimitiveList, along, across, z, h_along, h_across, h_z, class_id, material, color,
             yaw: float = 0.0, param: float = 0.0) -> None:
@@ -112,21 +116,23 @@ def _traffic_light(prims: PrimitiveList, rng: np.random.Generator, x: float, y: 
     prims.box((x, y, height + 0.45), (0.18, 0.18, 0.45), C.OVERHEAD, METAL, dark * 0.6)
 
 
-def _roads(roads: RoadGrid) -> list[_Road]:
+def _roads(roads: RoadGrid, closures: tuple[Closure, ...] = ()) -> list[_Road]:
     out = []
     ys = [(float(c), float(h + s)) for c, h, s in zip(roads.y_m, roads.y_half_m, roads.y_sidewalk_m)]
     xs = [(float(c), float(h + s)) for c, h, s in zip(roads.x_m, roads.x_half_m, roads.x_sidewalk_m)]
-    for c, h, s in zip(roads.x_m, roads.x_half_m, roads.x_sidewalk_m):
-        out.append(_Road(True, float(c), float(h), float(s), ys))
-    for c, h, s in zip(roads.y_m, roads.y_half_m, roads.y_sidewalk_m):
-        out.append(_Road(False, float(c), float(h), float(s), xs))
+    for along_y, lines, crossing in ((True, zip(roads.x_m, roads.x_half_m, roads.x_sidewalk_m), ys),
+                                     (False, zip(roads.y_m, roads.y_half_m, roads.y_sidewalk_m), xs)):
+        for i, (c, h, s) in enumerate(lines):
+            closed = [(b.lo, b.hi) for b in closures if b.along_y == along_y and b.road == i]
+            out.append(_Road(along_y, float(c), float(h), float(s), crossing, closed))
     return out
 
 
-def street_props(prims: PrimitiveList, rng: np.random.Generator, roads: RoadGrid, cfg: WorldConfig) -> None:
-    """Append the street furniture of every road of ``roads`` to ``prims``."""
+def street_props(prims: PrimitiveList, rng: np.random.Generator, roads: RoadGrid, cfg: WorldConfig,
+                 closures: tuple[Closure, ...] = ()) -> None:
+    """Append the street furniture of every road of ``roads`` to ``prims``, none inside a closed stretch."""
     lo, hi = -cfg.size_m / 2, cfg.size_m / 2
-    for road in _roads(roads):
+    for road in _roads(roads, closures):
         # Parked cars in the parking strips on both sides.
         if cfg.parking_width_m > 1.5:
             for side in (-1.0, 1.0):

@@ -90,30 +90,64 @@ def _sines(rng: np.random.Generator, n: int, amp: float, freq: tuple[float, floa
             for _ in range(n)]
 
 
+def _car_params(rng: np.random.Generator, start: np.ndarray, heading: np.ndarray, speed: float,
+                accel: float | None = None) -> dict:
+    """Return a car trajectory's parameters: the path's line plus its small weaving, bouncing and tilting."""
+    return {
+        "start": start.tolist(), "heading": heading.tolist(), "speed": speed,
+        "accel": float(np.clip(rng.normal(0.0, 1.0), -2.0, 2.0)) if accel is None else float(accel),
+        "lateral": _sines(rng, 1, 0.4, (0.05, 0.2)), "vertical": _sines(rng, 1, 0.03, (0.8, 2.0)),
+        "yaw": _sines(rng, 1, np.deg2rad(1.0), (0.2, 0.8)),
+        "pitch0": float(rng.normal(0, np.deg2rad(1.0))), "pitch": _sines(rng, 1, np.deg2rad(0.7), (0.5, 1.5)),
+        "roll0": float(rng.normal(0, np.deg2rad(0.5))), "roll": _sines(rng, 1, np.deg2rad(0.7), (0.3, 1.2)),
+    }
+
+
+def _lane_offset(rng: np.random.Generator, lanes: int, lane_width_m: float, along_y: bool, sign: float) -> float:
+    """Return the across-road offset of a random lane for a car heading ``sign`` (right-hand traffic)."""
+    lane = int(rng.integers(0, lanes))
+    # Right-hand traffic: heading +axis drives right of the centre line.
+    return sign * (lane + 0.5) * lane_width_m if along_y else -sign * (lane + 0.5) * lane_width_m
+
+
+def _road_point(centre: float, across: float, along: float, along_y: bool) -> np.ndarray:
+    return np.array([centre + across, along, CAR_HEIGHT_M]) if along_y else \
+        np.array([along, centre + across, CAR_HEIGHT_M])
+
+
 def _car(rng: np.random.Generator, world: World, duration_s: float) -> Trajectory:
+    if world.closures and world.config.approach_fraction > 0 and rng.random() < world.config.approach_fraction:
+        return _approach(rng, world, duration_s)
     roads = world.roads
     along_y = rng.random() < 0.5
     centres, lanes = (roads.x_m, roads.x_lanes) if along_y else (roads.y_m, roads.y_lanes)
     inner = np.abs(centres) < world.config.size_m * 0.3
     i = int(rng.choice(np.flatnonzero(inner))) if inner.any() else int(np.argmin(np.abs(centres)))
     sign = 1.0 if rng.random() < 0.5 else -1.0
-    lane = int(rng.integers(0, lanes[i]))
-    # Right-hand traffic: heading +axis drives right of the centre line.
-    across = sign * (lane + 0.5) * roads.lane_width_m if along_y else -sign * (lane + 0.5) * roads.lane_width_m
+    across = _lane_offset(rng, lanes[i], roads.lane_width_m, along_y, sign)
     along = rng.uniform(-world.config.size_m * 0.25, world.config.size_m * 0.25)
-    start = np.array([centres[i] + across, along, CAR_HEIGHT_M]) if along_y else \
-        np.array([along, centres[i] + across, CAR_HEIGHT_M])
     heading = np.array([0.0, sign, 0.0]) if along_y else np.array([sign, 0.0, 0.0])
     speed = rng.uniform(5.0, 20.0)
-    params = {
-        "start": start.tolist(), "heading": heading.tolist(), "speed": speed,
-        "accel": float(np.clip(rng.normal(0.0, 1.0), -2.0, 2.0)),
-        "lateral": _sines(rng, 1, 0.4, (0.05, 0.2)), "vertical": _sines(rng, 1, 0.03, (0.8, 2.0)),
-        "yaw": _sines(rng, 1, np.deg2rad(1.0), (0.2, 0.8)),
-        "pitch0": float(rng.normal(0, np.deg2rad(1.0))), "pitch": _sines(rng, 1, np.deg2rad(0.7), (0.5, 1.5)),
-        "roll0": float(rng.normal(0, np.deg2rad(0.5))), "roll": _sines(rng, 1, np.deg2rad(0.7), (0.3, 1.2)),
-    }
-    return Trajectory("car", params)
+    return Trajectory("car", _car_params(rng, _road_point(centres[i], across, along, along_y), heading, speed))
+
+
+def _approach(rng: np.random.Generator, world: World, duration_s: float) -> Trajectory:
+    """Return a car slowing down towards a closed street's façade and ending 4-30 m short of it."""
+    roads = world.roads
+    closure = world.closures[int(rng.integers(len(world.closures)))]
+    along_y = closure.along_y
+    centres, lanes = (roads.x_m, roads.x_lanes) if along_y else (roads.y_m, roads.y_lanes)
+    sign = 1.0 if rng.random() < 0.5 else -1.0
+    across = _lane_offset(rng, lanes[closure.road], roads.lane_width_m, along_y, sign)
+    speed = rng.uniform(3.0, 12.0)
+    # Braking at most to a crawl: the speed stays above 0.5 m/s over the sequence.
+    accel = rng.uniform(-min(2.0, (speed - 0.5) / duration_s), 0.5)
+    travel = speed * duration_s + 0.5 * accel * duration_s ** 2
+    face = closure.lo if sign > 0 else closure.hi
+    along = face - sign * (travel + rng.uniform(4.0, 30.0))
+    heading = np.array([0.0, sign, 0.0]) if along_y else np.array([sign, 0.0, 0.0])
+    return Trajectory("car", _car_params(rng, _road_point(centres[closure.road], across, along, along_y), heading,
+                                         speed, accel))
 
 
 def _drone(rng: np.random.Generator, world: World, duration_s: float) -> Trajectory:

@@ -51,6 +51,11 @@ class WorldConfig:
         parked_car_density: probability that a parking slot holds a car.
         street_tree_density: probability that a street-tree slot holds a tree.
         overhead_per_km: overpasses and sign gantries per km of road.
+        closed_street_fraction: share of road segments (between two neighbouring crossings) closed by a
+            building across the whole street, kerb to kerb and over both sidewalks: a dead end or a T-junction,
+            so that a driving camera can face a façade ahead. 0 draws nothing (the city of older versions).
+        approach_fraction: share of car sequences that drive towards such a closed end and stop 4-30 m short
+            of its façade (only where the city has one).
     """
 
     size_m: float = 640.0
@@ -64,6 +69,8 @@ class WorldConfig:
     parked_car_density: float = 0.55
     street_tree_density: float = 0.7
     overhead_per_km: float = 1.5
+    closed_street_fraction: float = 0.0
+    approach_fraction: float = 0.0
 
     def __post_init__(self) -> None:
         self.block_m = tuple(float(v) for v in self.block_m)
@@ -84,6 +91,8 @@ class WorldConfig:
             ("parked_car_density", 0.0 <= self.parked_car_density <= 1.0, "within [0, 1]"),
             ("street_tree_density", 0.0 <= self.street_tree_density <= 1.0, "within [0, 1]"),
             ("overhead_per_km", 0.0 <= self.overhead_per_km <= 50.0, "within [0, 50]"),
+            ("closed_street_fraction", 0.0 <= self.closed_street_fraction <= 1.0, "within [0, 1]"),
+            ("approach_fraction", 0.0 <= self.approach_fraction <= 1.0, "within [0, 1]"),
         ]
         for name, ok, expected in checks:
             if not ok:
@@ -221,14 +230,26 @@ class Primitives:
         return inside.any(1)
 
 
+@dataclass(frozen=True)
+class Closure:
+    """A building across a street: road ``road`` of the roads along y (``along_y``) or along x, closed between
+    ``lo`` and ``hi`` along it (metres, world y or x), kerb to kerb and over both sidewalks."""
+
+    along_y: bool
+    road: int
+    lo: float
+    hi: float
+
+
 @dataclass
 class World:
-    """A generated city: its primitives, its road grid, the seed that made it."""
+    """A generated city: its primitives, its road grid, its closed streets, the seed that made it."""
 
     seed: int
     config: WorldConfig
     prims: Primitives
     roads: RoadGrid
+    closures: tuple[Closure, ...] = ()
 
 
 def _road_lines(rng: np.random.Generator, cfg: WorldConfig) -> tuple[np.ndarray, ...]:
@@ -344,6 +365,43 @@ def blocks(roads: RoadGrid) -> list[tuple[float, float, float, float]]:
     return out
 
 
+def road_segments(roads: RoadGrid, along_y: bool, i: int) -> list[tuple[float, float]]:
+    """Return the (lo, hi) stretches of road ``i`` between the sidewalks of neighbouring crossing roads."""
+    if along_y:
+        cross, half, walk = roads.y_m, roads.y_half_m, roads.y_sidewalk_m
+    else:
+        cross, half, walk = roads.x_m, roads.x_half_m, roads.x_sidewalk_m
+    return [(float(cross[j] + half[j] + walk[j]), float(cross[j + 1] - half[j + 1] - walk[j + 1]))
+            for j in range(len(cross) - 1)]
+
+
+def _closed_streets(prims: PrimitiveList, rng: np.random.Generator, roads: RoadGrid,
+                    cfg: WorldConfig) -> tuple[Closure, ...]:
+    """Close ``cfg.closed_street_fraction`` of the road segments with a building across the street.
+
+    The building starts at one end of the segment (a T-junction seen from the other end) or anywhere along it
+    (a dead end), is 8-20 m deep along the road and spans it kerb to kerb and over both sidewalks, where it
+    meets the blocks' own buildings.
+    """
+    out = []
+    for along_y, centres, halves, walks in ((True, roads.x_m, roads.x_half_m, roads.x_sidewalk_m),
+                                            (False, roads.y_m, roads.y_half_m, roads.y_sidewalk_m)):
+        for i, (c, h, w) in enumerate(zip(centres, halves, walks)):
+            for lo, hi in road_segments(roads, along_y, i):
+                if hi - lo < 30.0 or rng.random() >= cfg.closed_street_fraction:
+                    continue
+                depth = rng.uniform(8.0, 20.0)
+                where = rng.random()
+                a0 = lo if where < 0.35 else hi - depth if where < 0.7 else rng.uniform(lo, hi - depth)
+                span = (float(c - h - w), float(c + h + w))
+                if along_y:
+                    _building(prims, rng, span[0], span[1], a0, a0 + depth, cfg)
+                else:
+                    _building(prims, rng, a0, a0 + depth, span[0], span[1], cfg)
+                out.append(Closure(along_y, i, float(a0), float(a0 + depth)))
+    return tuple(out)
+
+
 def generate_world(seed: int, cfg: WorldConfig | None = None) -> World:
     """Return the city that ``seed`` makes (the same seed and config always give the same city)."""
     from fcndepth.virtual_city.props import street_props
@@ -357,5 +415,7 @@ def generate_world(seed: int, cfg: WorldConfig | None = None) -> World:
             _park_block(prims, rng, bx0, bx1, by0, by1)
         else:
             _building_block(prims, rng, bx0, bx1, by0, by1, cfg)
-    street_props(prims, rng, roads, cfg)
-    return World(seed=int(seed), config=cfg, prims=prims.freeze(), roads=roads)
+    # Nothing is drawn without closed streets, so such a city is the one older versions made.
+    closures = _closed_streets(prims, rng, roads, cfg) if cfg.closed_street_fraction > 0 else ()
+    street_props(prims, rng, roads, cfg, closures)
+    return World(seed=int(seed), config=cfg, prims=prims.freeze(), roads=roads, closures=closures)

@@ -327,6 +327,14 @@ class TestSweepTask:
         caption = Path(result["files"]["table"]).read_text()
         assert "NOT corrupted" in caption
 
+    def test_zero_flow_is_reported_as_no_motion(self, tiny):
+        compose, ckpt, _ = tiny
+        result = _run(compose([f"ckpt={ckpt}", "flow=zero", "task.max_frames=2", "task.references=[]",
+                               "task.corruptions=[paper_blur10]"]))
+        model_rows = {r["condition"]: r for r in result["rows"] if r["role"] == "model"}
+        assert model_rows["clean"]["flow"] == "zero (the same under every corruption: no motion cue)"
+        assert "recomputed" not in Path(result["files"]["table"]).read_text()
+
     def test_checkpoint_for_another_input_kind(self, tiny):
         compose, ckpt, _ = tiny
         with pytest.raises(ValueError, match=r"trained for inputs 'image\+flow' but the config's model takes 'image'"):
