@@ -25,7 +25,8 @@ from fcndepth.eval.paper_tables import parse_specs
 from fcndepth.eval.paper_values import PAPER_METRICS, TABLES, paper_table
 from tests.conftest import SHARED_DATA
 
-PAPER_EXPERIMENTS = ("paper_t1", "paper_t2", "paper_kitti", "paper_kitti_real", "paper_robustness")
+PAPER_EXPERIMENTS = ("paper_t1", "paper_t2", "paper_kitti", "paper_kitti_real", "paper_robustness",
+                     "paper_robustness_real")
 T1 = [{"table": "table1", "by": "model", "columns": {"fcn_image": "single_image", "fcn_flow": "image_flow"}}]
 KITTI = [{"table": "table3", "by": "experiment/paper_nets",
           "columns": {"image_40m": "single_image", "flow_40m": "image_flow"}},
@@ -278,6 +279,9 @@ def test_paper_kitti_scores_the_networks_paper_t1_and_t2_train(compose_cfg):
                 _hash(compose_cfg, synthetic_job), (experiment, kitti_net)
     assert _hash(compose_cfg, ["+experiment=paper_t1", "model=fcn_image"]) != \
         _hash(compose_cfg, ["+experiment=paper_t1", "model=fcn_flow"])
+    # Table 5 on real frames scores the same 200 m network as Table 4.
+    assert _hash(compose_cfg, ["+experiment=paper_robustness_real", "+experiment/paper_nets=flow_200m"]) == \
+        _hash(compose_cfg, ["+experiment=paper_t2", "loss=log_rmse"])
 
 
 @pytest.mark.parametrize(("overrides", "model", "loss", "depth_m", "crop", "data"), [
@@ -288,6 +292,8 @@ def test_paper_kitti_scores_the_networks_paper_t1_and_t2_train(compose_cfg):
     (["+experiment=paper_kitti", "+experiment/paper_nets=flow_200m"], "image+flow", "LogRMSELoss", 200.0,
      "bottom_half", "KittiRawSource"),
     (["+experiment=paper_kitti_real", "+experiment/paper_nets=image_40m"], "image", "RMSELoss", 40.0,
+     "bottom_half", "KittiObjectSource"),
+    (["+experiment=paper_robustness_real", "+experiment/paper_nets=flow_200m"], "image+flow", "LogRMSELoss", 200.0,
      "bottom_half", "KittiObjectSource"),
 ])
 def test_the_protocol_of_each_job(compose_cfg, overrides, model, loss, depth_m, crop, data):
@@ -403,6 +409,28 @@ def test_paper_kitti_real_scores_the_cached_networks(cli_root, t1_run, t2_run):
     assert _ours(table4, "paper: Eigen et al. (trained on KITTI)") == [0.692, 0.899, 0.967, 7.156, 0.270, 0.246]
     assert "kitti_object" in table4["caption"] and "depth 0.001-200 m, bottom half" in table4["caption"]
     assert "depth 0.001-40 m, bottom half" in table3["caption"]
+
+
+@pytest.mark.slow
+def test_paper_robustness_real_scores_the_cached_200m_network(cli_root, t2_run):
+    root = SHARED_DATA / "kitti_object"
+    if not root.is_dir():
+        pytest.skip(f"real sample data not found at {root}")
+    out, proc = _experiment(cli_root, "paper_robustness_real", ["data@task.train_data=virtual_city_tiny",
+                                                               f"data.root={root}"])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    log = proc.stdout + proc.stderr
+    assert log.count("using the cached default model") == 1 and "training the default model" not in log
+    table = _table(out, "table5")
+    assert table["columns"][2:10] == ["ours: plain", "paper: plain", "ours: blur radius 3", "paper: blur radius 3",
+                                      "ours: blur radius 10", "paper: blur radius 10", "ours: darkened",
+                                      "paper: darkened"]
+    rows = {r["condition"]: r for r in _job_rows(out / "0") if r["role"] == "model"}
+    for condition, column in [("clean", "ours: plain"), ("paper_blur3", "ours: blur radius 3"),
+                              ("paper_dark", "ours: darkened")]:
+        assert _ours(table, column) == [rows[condition][m] for m in PAPER_METRICS]
+    assert rows["clean"]["n_images"] == 8
+    assert "kitti_object" in table["caption"] and "depth 0.001-200 m, bottom half" in table["caption"]
 
 
 @pytest.mark.slow
