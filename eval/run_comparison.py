@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from matplotlib.figure import Figure
+from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
 from omegaconf import OmegaConf
 
 from fcndepth.errors import DataError
@@ -93,25 +94,30 @@ def latency_figure(rows: Sequence[dict[str, Any]], path: Path, machine: str) -> 
 
     ``rows`` need ``latency_ms`` and ``real_delta1``; ``machine`` names the CPU in the title.
     """
-    fig = Figure(figsize=(7.5, 4.6))
+    fig = Figure(figsize=(8.5, 5.2))
     ax = fig.subplots()
     pts = [r for r in rows if not (math.isnan(r.get("latency_ms", math.nan)) or math.isnan(r["real_delta1"]))]
     ax.scatter([r["latency_ms"] for r in pts], [r["real_delta1"] for r in pts], marker="o", zorder=3,
                label="network (real KITTI frames)")
-    for r in pts:
-        ax.annotate(f"{r['run']} ({r['model']})", (r["latency_ms"], r["real_delta1"]), textcoords="offset points",
-                    xytext=(4, 4), fontsize=7)
+    # Labels alternate above and below their points, so that neighbours do not print over each other.
+    for i, r in enumerate(sorted(pts, key=lambda r: r["real_delta1"])):
+        ax.annotate(f"{r['run']} ({r['model']}, {r.get('resolution', '')})", (r["latency_ms"], r["real_delta1"]),
+                    textcoords="offset points", xytext=(5, 5 if i % 2 == 0 else -11), fontsize=7)
     ax.axvline(1000.0 / PAPER_HZ, color="tab:red", linestyle=":",
                label=f"paper: about {PAPER_HZ:.0f} Hz ({1000.0 / PAPER_HZ:.2f} ms) on a Tesla K40")
     flat = [r["real_ground_plane_delta1"] for r in rows if not math.isnan(r["real_ground_plane_delta1"])]
     if flat:
         ax.axhline(flat[0], color="grey", linestyle="--", label="flat road (ground_plane)")
     ax.set_xscale("log")
+    ax.xaxis.set_major_locator(FixedLocator([1, 2, 3, 5, 10, 20, 30, 50, 100, 200]))
+    ax.xaxis.set_major_formatter(ScalarFormatter())
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.margins(x=0.15, y=0.12)
     ax.set_xlabel("batch-1 latency of the network (ms, log scale; fastest backend of each)")
     ax.set_ylabel("δ < 1.25 on real frames")
     ax.set_title(f"Accuracy against speed, trained on the virtual city only\n{machine}", fontsize=9)
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3, frameon=False)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
