@@ -28,6 +28,7 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
+from fcndepth.models.camera import CameraCues, check_intrinsics
 from fcndepth.models.inputs import input_channels
 from fcndepth.models.layers import (
     Encoder,
@@ -66,13 +67,16 @@ class FastDepthFCN(Encoder):
         separable: depthwise-separable 3×3 convolutions after the first layer.
         min_depth_m: nearest depth the network can output.
         max_depth_m: farthest depth the network can output.
+        camera_channels, camera_height_m, ground_prior, ground_prior_far_m, street_half_width_m, road_anchor:
+            the camera-aware options of :class:`~fcndepth.models.fcn.DepthFCN`, the same code
+            (``self.cues``, :class:`~fcndepth.models.camera.CameraCues`); all off by default.
 
     Raises:
         ConfigError: on an unknown input kind, width lists of the wrong length or non-positive widths,
             or an empty depth range.
 
     Shape:
-        - Input: (B, C, H, W) with C = 3 or 5 and H, W multiples of 16.
+        - Input: (B, C, H, W) with C = 3 or 5 and H, W multiples of 16; ``K`` (B, 3, 3) or None.
         - Output: (B, 1, H, W) float32 depth in metres, inside (min_depth_m, max_depth_m).
 
     Example:
@@ -92,16 +96,27 @@ class FastDepthFCN(Encoder):
         separable: bool = False,
         min_depth_m: float = 0.5,
         max_depth_m: float = 200.0,
+        camera_channels: bool = False,
+        camera_height_m: float = 1.65,
+        ground_prior: bool = False,
+        ground_prior_far_m: float = 80.0,
+        street_half_width_m: float = 0.0,
+        road_anchor: bool = False,
     ) -> None:
         in_channels = input_channels(str(inputs))
-        super().__init__(in_channels, widths, separable=bool(separable))
+        min_depth_m, max_depth_m = check_depth_range(min_depth_m, max_depth_m, "model")
+        cues = CameraCues(min_depth_m, max_depth_m, channels=camera_channels, height_m=camera_height_m,
+                          ground_prior=ground_prior, prior_far_m=ground_prior_far_m,
+                          street_half_width_m=street_half_width_m, road_anchor=road_anchor)
+        super().__init__(in_channels + cues.extra_channels, widths, separable=bool(separable))
+        self.cues = cues
         self.inputs = str(inputs)
         self.in_channels = in_channels
         self.widths = self.num_ch_enc
         self.decoder_widths = positive_ints(decoder_widths, 2, "model.decoder_widths")
         self.skip = bool(skip)
         self.separable = bool(separable)
-        self.min_depth_m, self.max_depth_m = check_depth_range(min_depth_m, max_depth_m, "model")
+        self.min_depth_m, self.max_depth_m = min_depth_m, max_depth_m
         w, (d1, d2) = self.widths, self.decoder_widths
         extra3, extra2 = (w[2], w[1]) if self.skip else (0, 0)
         self.up1 = subpixel_up(w[4], d1)
@@ -117,19 +132,24 @@ class FastDepthFCN(Encoder):
         nn.init.normal_(self.score.weight, std=1e-3)
 
     def forward(self, x: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:
-        """Return (B, 1, H, W) depth in metres for the input ``x``; ``K`` is accepted and ignored.
+        """Return (B, 1, H, W) depth in metres for the input ``x`` and intrinsics ``K`` (B, 3, 3).
+
+        ``K`` is read only with the camera options (None: the KITTI-like default for the input size).
 
         Raises:
-            ShapeError: if ``x`` is not (B, in_channels, H, W) float with H and W multiples of 16.
+            ShapeError: if ``x`` is not (B, in_channels, H, W) float with H and W multiples of 16, or ``K``
+                not (B, 3, 3).
         """
-        if checks_enabled():
+        if not torch.jit.is_scripting() and checks_enabled():
             check_model_input(x, self.in_channels, self.downsample, type(self).__name__)
-        _, f2, f3, _, f5 = self.features(x)
+            if self.cues.reads_K:
+                check_intrinsics(K, x.shape[0])
+        _, f2, f3, _, f5 = self.features(self.cues.append(x, K))
         u = self.up1(f5)
         u = self.fuse1(torch.cat([u, f3], dim=1) if self.skip else u)
         u = self.up2(u)
         u = self.fuse2(torch.cat([u, f2], dim=1) if self.skip else u)
-        return self.head(self.shuffle(self.score(u)))
+        return self.cues.anchor(self.head(self.cues.prior(self.shuffle(self.score(u)), K)), K)
 
     def extra_repr(self) -> str:
         """Return the settings shown by ``print(model)``."""

@@ -16,20 +16,12 @@ docs/models.md lists every variant in conf/model/ with its cost.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import torch
 from torch import nn
 
-from fcndepth.errors import ConfigError
-from fcndepth.models.camera import (
-    CAMERA_CHANNELS,
-    anchor_to_road,
-    camera_channels,
-    check_intrinsics,
-    ground_prior_score,
-)
+from fcndepth.models.camera import CameraCues, check_intrinsics
 from fcndepth.models.inputs import input_channels
 from fcndepth.models.layers import (
     Encoder,
@@ -72,6 +64,9 @@ class DepthFCN(Encoder):
         min_depth_m: nearest depth the network can output.
         max_depth_m: farthest depth the network can output.
 
+    The camera options live in ``self.cues`` (:class:`~fcndepth.models.camera.CameraCues`, shared with
+    :class:`~fcndepth.models.fast.FastDepthFCN`).
+
     Raises:
         ConfigError: on an unknown input kind, a width list of the wrong length or non-positive widths,
             or an empty depth range.
@@ -104,7 +99,12 @@ class DepthFCN(Encoder):
         road_anchor: bool = False,
     ) -> None:
         in_channels = input_channels(str(inputs))
-        super().__init__(in_channels + (CAMERA_CHANNELS if bool(camera_channels) else 0), widths)
+        min_depth_m, max_depth_m = check_depth_range(min_depth_m, max_depth_m, "model")
+        cues = CameraCues(min_depth_m, max_depth_m, channels=camera_channels, height_m=camera_height_m,
+                          ground_prior=ground_prior, prior_far_m=ground_prior_far_m,
+                          street_half_width_m=street_half_width_m, road_anchor=road_anchor)
+        super().__init__(in_channels + cues.extra_channels, widths)
+        self.cues = cues
         self.inputs = str(inputs)
         self.in_channels = in_channels
         self.widths = self.num_ch_enc
@@ -112,21 +112,7 @@ class DepthFCN(Encoder):
             decoder_widths = (self.widths[2], self.widths[1])
         self.decoder_widths = positive_ints(decoder_widths, 2, "model.decoder_widths")
         self.skip = bool(skip)
-        self.min_depth_m, self.max_depth_m = check_depth_range(min_depth_m, max_depth_m, "model")
-        self.camera_channels = bool(camera_channels)
-        self.camera_height_m = float(camera_height_m)
-        if not self.camera_height_m > 0:
-            raise ConfigError(f"model.camera_height_m must be > 0, got {camera_height_m}")
-        self.ground_prior = bool(ground_prior)
-        self.ground_prior_far_m = float(ground_prior_far_m)
-        self.street_half_width_m = float(street_half_width_m)
-        self.road_anchor = bool(road_anchor)
-        if not (self.street_half_width_m >= 0 and math.isfinite(self.street_half_width_m)):
-            raise ConfigError(f"model.street_half_width_m must be a distance >= 0 (0: no walls), "
-                              f"got {street_half_width_m}")
-        if self.ground_prior and not self.min_depth_m < self.ground_prior_far_m < self.max_depth_m:
-            raise ConfigError(f"model.ground_prior_far_m must lie inside the depth range ({self.min_depth_m}, "
-                              f"{self.max_depth_m}), got {ground_prior_far_m}")
+        self.min_depth_m, self.max_depth_m = min_depth_m, max_depth_m
 
         d1, d2 = self.decoder_widths
         extra3, extra2 = (self.widths[2], self.widths[1]) if self.skip else (0, 0)
@@ -151,38 +137,24 @@ class DepthFCN(Encoder):
         """
         if not torch.jit.is_scripting():
             self._check(x, K)
-        if self.camera_channels:
-            cam = camera_channels(K, x.shape[0], x.shape[2], x.shape[3], self.camera_height_m, self.min_depth_m,
-                                  self.max_depth_m, dtype=x.dtype, device=x.device)
-            x = torch.cat([x, cam], dim=1)
-        _, f2, f3, _, f5 = self.features(x)
+        _, f2, f3, _, f5 = self.features(self.cues.append(x, K))
         u1 = self.up1(f5)
         if self.skip:
             u1 = torch.cat([u1, f3], dim=1)
         u2 = self.up2(u1)
         if self.skip:
             u2 = torch.cat([u2, f2], dim=1)
-        score = self.up3(u2)
-        if self.ground_prior:
-            score = score.float() + ground_prior_score(K, x.shape[0], x.shape[2], x.shape[3], self.camera_height_m,
-                                                       self.ground_prior_far_m, self.min_depth_m, self.max_depth_m,
-                                                       device=x.device, street_half_width_m=self.street_half_width_m)
-        depth = self.head(score)
-        if self.road_anchor:
-            depth = anchor_to_road(depth, K, self.camera_height_m, self.min_depth_m, self.max_depth_m)
-        return depth
+        return self.cues.anchor(self.head(self.cues.prior(self.up3(u2), K)), K)
 
     def _check(self, x: torch.Tensor, K: torch.Tensor | None) -> None:
         if checks_enabled():
             check_model_input(x, self.in_channels, self.downsample, type(self).__name__)
-            if self.camera_channels or self.ground_prior or self.road_anchor:
+            if self.cues.reads_K:
                 check_intrinsics(K, x.shape[0])
 
     def extra_repr(self) -> str:
         """Return the settings shown by ``print(model)``."""
         return (
             f"inputs={self.inputs!r}, widths={self.widths}, decoder_widths={self.decoder_widths}, skip={self.skip}, "
-            f"depth_range_m=({self.min_depth_m}, {self.max_depth_m}), camera_channels={self.camera_channels}, "
-            f"ground_prior={self.ground_prior}, street_half_width_m={self.street_half_width_m}, "
-            f"road_anchor={self.road_anchor}"
+            f"depth_range_m=({self.min_depth_m}, {self.max_depth_m})"
         )

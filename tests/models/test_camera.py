@@ -153,7 +153,7 @@ class TestGroundPrior:
             DepthFCN(widths=TINY, ground_prior=True, ground_prior_far_m=500.0)
 
     def test_far_depth_unchecked_without_the_prior(self) -> None:
-        assert not DepthFCN(widths=TINY, max_depth_m=40.0).ground_prior
+        assert not DepthFCN(widths=TINY, max_depth_m=40.0).cues.ground_prior
 
 
 class TestRoadAnchor:
@@ -222,3 +222,55 @@ class TestRoadAnchor:
         x = torch.rand(2, 5, 32, 64)
         with torch.no_grad():
             torch.testing.assert_close(torch.jit.script(net)(x, self.K), net(x, K=self.K), rtol=1e-5, atol=1e-5)
+
+
+class TestFastNetworkCues:
+    """FastDepthFCN takes the same camera options through the same CameraCues as DepthFCN."""
+
+    K = torch.tensor([[[37.0, 0, 31.5], [0, 37.0, 14.2], [0, 0, 1]], [[30.0, 0, 30.0], [0, 33.0, 17.9], [0, 0, 1]]])
+
+    def fast(self, **options):
+        from fcndepth.models.fast import FastDepthFCN
+
+        torch.manual_seed(0)
+        return FastDepthFCN(widths=TINY, decoder_widths=(16, 8), **options).eval()
+
+    def test_zero_residual_is_the_street_canyon(self) -> None:
+        from fcndepth.models.baselines import GroundPlane
+
+        net = self.fast(camera_channels=True, ground_prior=True, ground_prior_far_m=80.0, street_half_width_m=9.0)
+        torch.nn.init.zeros_(net.score.weight)
+        torch.nn.init.zeros_(net.score.bias)
+        with torch.no_grad():
+            got = net(torch.rand(2, 5, 32, 64), K=self.K)
+            canyon = GroundPlane(max_depth_m=80.0, street_half_width_m=9.0)(torch.rand(2, 3, 32, 64), self.K)
+        torch.testing.assert_close(got, canyon, rtol=1e-4, atol=0)
+
+    def test_camera_channels_widen_the_first_layer_and_read_k(self) -> None:
+        plain, cam = self.fast(), self.fast(camera_channels=True)
+        assert plain.enc1[0].weight.shape[1] == 5 and cam.enc1[0].weight.shape[1] == 8
+        x = torch.rand(2, 5, 32, 64)
+        with torch.no_grad():
+            assert not torch.allclose(cam(x, K=self.K), cam(x))  # K None: the KITTI-like default
+            torch.testing.assert_close(plain(x, K=self.K), plain(x))  # no cues: K is not read
+        with pytest.raises(ShapeError, match="K"):
+            cam(x, K=torch.eye(3)[None])
+
+    def test_anchor_and_scripting(self) -> None:
+        from fcndepth.models.camera import anchor_band, street_depth
+
+        net = self.fast(camera_channels=True, ground_prior=True, road_anchor=True)
+        x = torch.rand(2, 5, 32, 64)
+        with torch.no_grad():
+            out = net(x, K=self.K)
+            torch.testing.assert_close(torch.jit.script(net)(x, self.K), out, rtol=1e-5, atol=1e-5)
+        road = street_depth(self.K, 2, 32, 64, 1.65, 200.0, 0.0, CPU)
+        r0, c0, c1 = anchor_band(32, 64)
+        med = torch.log(out[:, :, r0:, c0:c1] / road[:, :, r0:, c0:c1]).flatten(1).median(dim=1).values
+        torch.testing.assert_close(med, torch.zeros(2), atol=1e-5, rtol=0)
+
+    def test_bad_options_name_the_field(self) -> None:
+        with pytest.raises(ConfigError, match="camera_height_m"):
+            self.fast(camera_channels=True, camera_height_m=-1.0)
+        with pytest.raises(ConfigError, match="ground_prior_far_m"):
+            self.fast(ground_prior=True, ground_prior_far_m=500.0)
