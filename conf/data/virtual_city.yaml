@@ -40,9 +40,10 @@ world:
   overhead_per_km: 1.5
   # Share of road segments closed by a building across the street (dead ends, T-junctions), and of car
   # sequences that drive towards one and stop 4-30 m short of its façade (docs/virtual_city.md). 0.25 brings
-  # the depth histogram closest to KITTI's (task=realism; 0 and 0.5 are farther); 0 renders the older cities.
-  closed_street_fraction: 0.25
-  approach_fraction: 0.25
+  # the depth histogram closest to KITTI's (task=realism), but on real frames it helped the flow network a
+  # little and hurt the image network (docs/training.md), so the default stays 0 (the older cities).
+  closed_street_fraction: 0.0
+  approach_fraction: 0.0
 # Image effects, drawn per sequence and recorded in meta.json (fcndepth/virtual_city/effects.py).
 effects:
   haze_prob: 0.5
