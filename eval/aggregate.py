@@ -249,7 +249,8 @@ def _comparison_figure(path: Path, jobs: Sequence[Job], caption: str) -> Path:
     series_bars = {}
     for job in done:
         by_condition = {r["condition"]: r for r in job.result["rows"] if r.get("role", "model") == "model"}
-        series_bars[job.variant] = [by_condition.get(g, {}).get("delta1", float("nan")) for g in groups]
+        values = [by_condition.get(g, {}).get("delta1") for g in groups]
+        series_bars[job.variant] = [float("nan") if v is None else v for v in values]
     return plot_grouped_bars(path, groups, series_bars, "delta1", title="Variants compared: δ < 1.25 per condition",
                              caption=caption)
 

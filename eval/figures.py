@@ -132,7 +132,8 @@ def training_curves(history: Mapping[str, Sequence[Mapping[str, Any]]], path: st
     fig = Figure(figsize=(13, 3.6))
     ax_loss, ax_lr, ax_val = (fig.add_subplot(1, 3, i) for i in (1, 2, 3))
     x = [s["step"] for s in steps]
-    losses = [s["loss"] for s in steps]
+    # A loss with no value is null in history.json (fcndepth.io.atomic.json_ready): a gap in the curve.
+    losses = [math.nan if s["loss"] is None else s["loss"] for s in steps]
     ax_loss.plot(x, losses, color="0.75", lw=0.8, label="train (step)")
     ax_loss.plot(x, _smooth(losses, max(1, len(losses) // 50)), color="C0", lw=1.2, label="train (smoothed)")
     if epochs:
@@ -155,7 +156,7 @@ def training_curves(history: Mapping[str, Sequence[Mapping[str, Any]]], path: st
     drawn = False
     for key, label, colour in (("val_delta1", "δ < 1.25 (higher is better)", "C1"),
                                ("val_abs_rel", "AbsRel (lower is better)", "C4")):
-        pts = [(e["epoch"], e[key]) for e in epochs if key in e and not math.isnan(e[key])]
+        pts = [(e["epoch"], e[key]) for e in epochs if e.get(key) is not None and not math.isnan(e[key])]
         if pts:
             ax_val.plot(*zip(*pts), "o-", color=colour, ms=3, label=label)
             drawn = True

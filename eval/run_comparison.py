@@ -52,13 +52,18 @@ def run_row(folder: Path, label: str | None = None) -> dict[str, Any]:
         "train_frames": int(sequences) * int(per_seq) if sequences is not None and per_seq is not None else nan,
         "images_seen": int(train["steps"]) * int(batch) if train.get("steps") and batch else nan,
         "train_minutes": float(train["seconds"]) / 60 if train.get("seconds") else nan,
-        "synthetic_delta1": float(metrics["metrics"][model]["delta1"]),
-        "car_delta1": float(kinds.get(f"{model} (car)", {}).get("delta1", nan)),
-        "real_delta1": float(real.get(model, {}).get("delta1", nan)),
-        "real_abs_rel": float(real.get(model, {}).get("abs_rel", nan)),
-        "real_si_log": float(real.get(model, {}).get("si_log", nan)),
-        "real_ground_plane_delta1": float(real.get("ground_plane", {}).get("delta1", nan)),
+        "synthetic_delta1": _number(metrics["metrics"][model].get("delta1")),
+        "car_delta1": _number(kinds.get(f"{model} (car)", {}).get("delta1")),
+        "real_delta1": _number(real.get(model, {}).get("delta1")),
+        "real_abs_rel": _number(real.get(model, {}).get("abs_rel")),
+        "real_si_log": _number(real.get(model, {}).get("si_log")),
+        "real_ground_plane_delta1": _number(real.get("ground_plane", {}).get("delta1")),
     }
+
+
+def _number(value: Any) -> float:
+    """Return ``value`` as a float, NaN where it is missing (``null`` in the JSON, or absent)."""
+    return math.nan if value is None else float(value)
 
 
 def comparison_figure(rows: Sequence[dict[str, Any]], path: Path) -> Path:

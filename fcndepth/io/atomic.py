@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import errno
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -173,9 +174,32 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
     write_bytes_atomic(path, text.encode("utf-8"))
 
 
+def json_ready(obj: Any) -> Any:
+    """Return ``obj`` with every non-finite float (NaN, ±inf) as None and numpy scalars and arrays as plain values.
+
+    JSON has no NaN: Python writes a bare ``NaN`` that strict parsers (``jq``, JavaScript, most other languages)
+    refuse. A metric that has no value (an alarm precision without alarms, a boundary error without edges) is
+    written as ``null``; readers take ``null`` as missing.
+    """
+    if isinstance(obj, dict):
+        return {k: json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_ready(v) for v in obj]
+    if hasattr(obj, "tolist") and type(obj).__module__ == "numpy":  # numpy scalars and arrays
+        return json_ready(obj.tolist())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
 def write_json_atomic(path: str | os.PathLike, obj: Any) -> None:
-    """Write ``obj`` as indented, key-sorted JSON to ``path`` atomically and durably (:func:`write_bytes_atomic`)."""
-    write_text_atomic(path, json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n")
+    """Write ``obj`` as indented, key-sorted, strict JSON to ``path`` atomically and durably.
+
+    Non-finite floats become ``null`` (:func:`json_ready`), so every file parses with a strict JSON parser; the
+    write itself is :func:`write_bytes_atomic`'s.
+    """
+    text = json.dumps(json_ready(obj), indent=2, sort_keys=True, default=str, allow_nan=False)
+    write_text_atomic(path, text + "\n")
 
 
 def read_json(path: str | os.PathLike) -> Any:

@@ -135,3 +135,25 @@ def test_a_checkpoint_is_complete_when_fsynced(tmp_path, monkeypatch):
     monkeypatch.setattr(os, "fsync", fsync)
     _write_checkpoint(tmp_path / "last.pt")
     assert seen == ["small"]
+
+
+def test_json_is_strict_with_missing_values_as_null(tmp_path):
+    import json
+
+    import numpy as np
+
+    from fcndepth.io.atomic import read_json, write_json_atomic
+
+    def refuse(name):
+        raise ValueError(f"non-standard JSON constant {name}")
+
+    obj = {"nan": float("nan"), "inf": float("-inf"), "f32": np.float32("nan"), "i64": np.int64(7),
+           "kept": 0.1 + 0.2, "nested": [{"a": (1.5, float("inf"))}], "array": np.array([1.0, np.nan])}
+    path = tmp_path / "m.json"
+    write_json_atomic(path, obj)
+    text = path.read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    back = json.loads(text, parse_constant=refuse)  # what jq or JavaScript accept
+    assert back == {"nan": None, "inf": None, "f32": None, "i64": 7, "kept": 0.1 + 0.2,
+                    "nested": [{"a": [1.5, None]}], "array": [1.0, None]}
+    assert read_json(path) == back

@@ -295,7 +295,7 @@ def test_evaluate_a_virtual_city_model_on_a_kitti_layout_tree(compose_cfg, tmp_p
     for column in metrics["columns"]:
         assert all(math.isfinite(metrics["metrics"][column][m]) for m in PIXEL_METRIC_NAMES)
         # Depth-boundary errors need dense ground truth: on LiDAR they are undefined.
-        assert all(math.isnan(metrics["metrics"][column][m]) for m in BOUNDARY_METRIC_NAMES)
+        assert all(metrics["metrics"][column][m] is None for m in BOUNDARY_METRIC_NAMES)  # JSON null
     report = (out / "report.md").read_text()
     assert "depth 0.001-80 m" in report and "Garg" in report and "sparse LiDAR (camera_z)" in report
     records = [r for r in csv.DictReader((out / "records.csv").open()) if r["split"] == "test"]  # not the real rows
