@@ -28,6 +28,9 @@ from tests.conftest import SHARED_DATA
 PAPER_EXPERIMENTS = ("paper_t1", "paper_t2", "paper_kitti", "paper_kitti_real", "paper_robustness",
                      "paper_robustness_real")
 T1 = [{"table": "table1", "by": "model", "columns": {"fcn_image": "single_image", "fcn_flow": "image_flow"}}]
+# Table 5's columns after `metric` and `better`: ours beside the paper's, per condition.
+TABLE5_COLUMNS = ["ours: plain", "paper: plain", "ours: blur radius 3", "paper: blur radius 3",
+                  "ours: blur radius 10", "paper: blur radius 10", "ours: darkened", "paper: darkened"]
 KITTI = [{"table": "table3", "by": "experiment/paper_nets",
           "columns": {"image_40m": "single_image", "flow_40m": "image_flow"}},
          {"table": "table4", "by": "experiment/paper_nets", "columns": {"flow_200m": "ours"}}]
@@ -167,9 +170,7 @@ class TestPaperLayout:
         _job(tmp_path, 0, ["+experiment=paper_robustness"], {"model": "fcn_flow"}, rows, spec)
         aggregate_multirun(tmp_path)
         table = _table(tmp_path, "table5")
-        assert table["columns"][2:10] == ["ours: plain", "paper: plain", "ours: blur radius 3", "paper: blur radius 3",
-                                          "ours: blur radius 10", "paper: blur radius 10", "ours: darkened",
-                                          "paper: darkened"]
+        assert table["columns"][2:10] == TABLE5_COLUMNS
         delta1 = table["rows"][0]
         assert [delta1[c] for c in table["columns"][2:10]] == [0.5, 0.318, 0.4, 0.244, 0.3, 0.142, 0.2, 0.176]
         # δ1: plain wins in ours; the paper's darkened (.176) beats its blur 10 (.142) but not its plain.
@@ -388,17 +389,22 @@ def test_paper_t2_end_to_end(t2_run):
     assert "metrics depth 0.001-200 m, no crop" in table["caption"]
 
 
-@pytest.mark.slow
-def test_paper_kitti_real_scores_the_cached_networks(cli_root, t1_run, t2_run):
-    root = SHARED_DATA / "kitti_object"
-    if not root.is_dir():
-        pytest.skip(f"real sample data not found at {root}")
-    out, proc = _experiment(cli_root, "paper_kitti_real", ["data@task.train_data=virtual_city_tiny",
-                                                          f"data.root={root}"])
+def _on_shared_frames(root: Path, name: str, cached: int) -> Path:
+    """Run experiment ``name`` on the shared KITTI object frames; check that it scored ``cached`` networks from
+    the cache paper_t1 and paper_t2 filled and trained none; return its multirun folder."""
+    frames = SHARED_DATA / "kitti_object"
+    if not frames.is_dir():
+        pytest.skip(f"real sample data not found at {frames}")
+    out, proc = _experiment(root, name, ["data@task.train_data=virtual_city_tiny", f"data.root={frames}"])
     assert proc.returncode == 0, proc.stderr[-3000:]
     log = proc.stdout + proc.stderr
-    # All three networks come from the cache paper_t1 and paper_t2 filled: nothing is trained again.
-    assert log.count("using the cached default model") == 3 and "training the default model" not in log
+    assert log.count("using the cached default model") == cached and "training the default model" not in log
+    return out
+
+
+@pytest.mark.slow
+def test_paper_kitti_real_scores_the_cached_networks(cli_root, t1_run, t2_run):
+    out = _on_shared_frames(cli_root, "paper_kitti_real", cached=3)
     table3, table4 = _table(out, "table3"), _table(out, "table4")
     assert table3["columns"][2:6] == ["ours: single image", "paper: single image", "ours: image + flow",
                                       "paper: image + flow"]
@@ -413,18 +419,9 @@ def test_paper_kitti_real_scores_the_cached_networks(cli_root, t1_run, t2_run):
 
 @pytest.mark.slow
 def test_paper_robustness_real_scores_the_cached_200m_network(cli_root, t2_run):
-    root = SHARED_DATA / "kitti_object"
-    if not root.is_dir():
-        pytest.skip(f"real sample data not found at {root}")
-    out, proc = _experiment(cli_root, "paper_robustness_real", ["data@task.train_data=virtual_city_tiny",
-                                                               f"data.root={root}"])
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    log = proc.stdout + proc.stderr
-    assert log.count("using the cached default model") == 1 and "training the default model" not in log
+    out = _on_shared_frames(cli_root, "paper_robustness_real", cached=1)
     table = _table(out, "table5")
-    assert table["columns"][2:10] == ["ours: plain", "paper: plain", "ours: blur radius 3", "paper: blur radius 3",
-                                      "ours: blur radius 10", "paper: blur radius 10", "ours: darkened",
-                                      "paper: darkened"]
+    assert table["columns"][2:10] == TABLE5_COLUMNS
     rows = {r["condition"]: r for r in _job_rows(out / "0") if r["role"] == "model"}
     for condition, column in [("clean", "ours: plain"), ("paper_blur3", "ours: blur radius 3"),
                               ("paper_dark", "ours: darkened")]:
@@ -453,9 +450,7 @@ def test_paper_robustness_end_to_end(cli_root):
                                                            "task.references=[]"])
     assert proc.returncode == 0, proc.stderr[-3000:]
     table = _table(out, "table5")
-    assert table["columns"][2:10] == ["ours: plain", "paper: plain", "ours: blur radius 3", "paper: blur radius 3",
-                                      "ours: blur radius 10", "paper: blur radius 10", "ours: darkened",
-                                      "paper: darkened"]
+    assert table["columns"][2:10] == TABLE5_COLUMNS
     rows = {r["condition"]: r for r in _job_rows(out / "0") if r["role"] == "model"}
     for condition, column in [("clean", "ours: plain"), ("paper_blur10", "ours: blur radius 10"),
                               ("paper_dark", "ours: darkened")]:

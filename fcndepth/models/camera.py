@@ -227,13 +227,16 @@ class CameraCues(nn.Module):
     :meth:`anchor` on its depth; each is the identity where its option is off. It has no parameters or buffers, so
     a network's state-dict keys do not change, and it compiles with TorchScript.
 
+    The arguments are the networks' own ``model.*`` options, under the same names.
+
     Args:
         min_depth_m, max_depth_m: the network's depth range (the head's).
-        channels: append the three channels of :func:`camera_channels` (``ray_x``, ``ray_y``, ``ground``).
-        height_m: the height of the ground plane below the camera, for the channels, the prior and the anchor.
+        camera_channels: append the three channels of :func:`camera_channels` (``ray_x``, ``ray_y``, ``ground``).
+        camera_height_m: the height of the ground plane below the camera, for the channels, the prior and the
+            anchor.
         ground_prior: add :func:`ground_prior_score` to the last score, so that the untrained network predicts
             the flat road (with ``street_half_width_m``, the street canyon).
-        prior_far_m: the prior's depth at and above the horizon.
+        ground_prior_far_m: the prior's depth at and above the horizon.
         street_half_width_m: walls this far to either side of the camera in the prior; 0 keeps the road alone.
         road_anchor: rescale each map so that the road just ahead lies at the flat road's depth
             (:func:`anchor_to_road`).
@@ -243,34 +246,34 @@ class CameraCues(nn.Module):
             the depth range (the messages name the ``model.*`` option).
     """
 
-    def __init__(self, min_depth_m: float, max_depth_m: float, channels: bool = False, height_m: float = 1.65,
-                 ground_prior: bool = False, prior_far_m: float = 80.0, street_half_width_m: float = 0.0,
-                 road_anchor: bool = False) -> None:
+    def __init__(self, min_depth_m: float, max_depth_m: float, camera_channels: bool = False,
+                 camera_height_m: float = 1.65, ground_prior: bool = False, ground_prior_far_m: float = 80.0,
+                 street_half_width_m: float = 0.0, road_anchor: bool = False) -> None:
         super().__init__()
         self.min_depth_m, self.max_depth_m = float(min_depth_m), float(max_depth_m)
-        self.channels = bool(channels)
-        self.height_m = float(height_m)
+        self.camera_channels = bool(camera_channels)
+        self.camera_height_m = float(camera_height_m)
         self.ground_prior = bool(ground_prior)
-        self.prior_far_m = float(prior_far_m)
+        self.ground_prior_far_m = float(ground_prior_far_m)
         self.street_half_width_m = float(street_half_width_m)
         self.road_anchor = bool(road_anchor)
-        if not self.height_m > 0:
-            raise ConfigError(f"model.camera_height_m must be > 0, got {height_m}")
+        if not self.camera_height_m > 0:
+            raise ConfigError(f"model.camera_height_m must be > 0, got {camera_height_m}")
         if not (self.street_half_width_m >= 0 and math.isfinite(self.street_half_width_m)):
             raise ConfigError(f"model.street_half_width_m must be a distance >= 0 (0: no walls), "
                               f"got {street_half_width_m}")
-        if self.ground_prior and not self.min_depth_m < self.prior_far_m < self.max_depth_m:
+        if self.ground_prior and not self.min_depth_m < self.ground_prior_far_m < self.max_depth_m:
             raise ConfigError(f"model.ground_prior_far_m must lie inside the depth range ({self.min_depth_m}, "
-                              f"{self.max_depth_m}), got {prior_far_m}")
+                              f"{self.max_depth_m}), got {ground_prior_far_m}")
         # Plain attributes rather than properties, so that TorchScript reads them as constants of the module.
-        self.extra_channels = CAMERA_CHANNELS if self.channels else 0
-        self.reads_K = self.channels or self.ground_prior or self.road_anchor
+        self.extra_channels = CAMERA_CHANNELS if self.camera_channels else 0
+        self.reads_K = self.camera_channels or self.ground_prior or self.road_anchor
 
     def append(self, x: torch.Tensor, K: torch.Tensor | None) -> torch.Tensor:
         """Return ``x`` (B, C, H, W) with the camera channels appended (C + 3), or ``x`` itself without them."""
-        if not self.channels:
+        if not self.camera_channels:
             return x
-        cam = camera_channels(K, x.shape[0], x.shape[2], x.shape[3], self.height_m, self.min_depth_m,
+        cam = camera_channels(K, x.shape[0], x.shape[2], x.shape[3], self.camera_height_m, self.min_depth_m,
                               self.max_depth_m, dtype=x.dtype, device=x.device)
         return torch.cat([x, cam], dim=1)
 
@@ -278,18 +281,19 @@ class CameraCues(nn.Module):
         """Return the (B, 1, H, W) score plus the flat-road (or canyon) prior's, in float32; ``score`` without it."""
         if not self.ground_prior:
             return score
-        return score.float() + ground_prior_score(K, score.shape[0], score.shape[2], score.shape[3], self.height_m,
-                                                  self.prior_far_m, self.min_depth_m, self.max_depth_m,
+        return score.float() + ground_prior_score(K, score.shape[0], score.shape[2], score.shape[3],
+                                                  self.camera_height_m, self.ground_prior_far_m,
+                                                  self.min_depth_m, self.max_depth_m,
                                                   device=score.device, street_half_width_m=self.street_half_width_m)
 
     def anchor(self, depth: torch.Tensor, K: torch.Tensor | None) -> torch.Tensor:
         """Return ``depth`` anchored to the road with ``road_anchor``, else ``depth`` itself."""
         if not self.road_anchor:
             return depth
-        return anchor_to_road(depth, K, self.height_m, self.min_depth_m, self.max_depth_m)
+        return anchor_to_road(depth, K, self.camera_height_m, self.min_depth_m, self.max_depth_m)
 
     def extra_repr(self) -> str:
         """Return the settings shown by ``print(model)``."""
-        return (f"channels={self.channels}, height_m={self.height_m}, ground_prior={self.ground_prior}, "
-                f"prior_far_m={self.prior_far_m}, street_half_width_m={self.street_half_width_m}, "
-                f"road_anchor={self.road_anchor}")
+        return (f"camera_channels={self.camera_channels}, camera_height_m={self.camera_height_m}, "
+                f"ground_prior={self.ground_prior}, ground_prior_far_m={self.ground_prior_far_m}, "
+                f"street_half_width_m={self.street_half_width_m}, road_anchor={self.road_anchor}")

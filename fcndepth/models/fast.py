@@ -105,9 +105,8 @@ class FastDepthFCN(Encoder):
     ) -> None:
         in_channels = input_channels(str(inputs))
         min_depth_m, max_depth_m = check_depth_range(min_depth_m, max_depth_m, "model")
-        cues = CameraCues(min_depth_m, max_depth_m, channels=camera_channels, height_m=camera_height_m,
-                          ground_prior=ground_prior, prior_far_m=ground_prior_far_m,
-                          street_half_width_m=street_half_width_m, road_anchor=road_anchor)
+        cues = CameraCues(min_depth_m, max_depth_m, camera_channels, camera_height_m, ground_prior,
+                          ground_prior_far_m, street_half_width_m, road_anchor)
         super().__init__(in_channels + cues.extra_channels, widths, separable=bool(separable))
         self.cues = cues
         self.inputs = str(inputs)

@@ -19,7 +19,7 @@ from fcndepth.errors import ConfigError
 from fcndepth.speed.backends import PRECISIONS, Runner, Skipped, prepare_backend
 from fcndepth.speed.export import max_rel_diff
 from fcndepth.speed.flops import count_flops, count_params
-from fcndepth.speed.timing import time_calls
+from fcndepth.speed.timing import Timing, time_calls
 
 COLUMNS = (
     "variant", "resolution", "backend", "precision", "weights", "params_M", "GFLOP", "latency_ms", "p90_ms",
@@ -98,12 +98,11 @@ def benchmark_cell(
         if progress is not None:
             progress(f"{variant.name} {h}×{w} {name}")
         row = {**base, "backend": name, "precision": PRECISIONS[name]}
-        runner = prepare_backend(name, model, fixed_input, threads)
-        if isinstance(runner, Skipped):
-            rows.append({**row, "status": f"skipped: {runner.reason}"})
+        timed = time_backend(name, model, fixed_input, runs, warmup, threads)
+        if isinstance(timed, Skipped):
+            rows.append({**row, "status": f"skipped: {timed.reason}"})
             continue
-        x = runner.convert_input(fixed_input)
-        timing = time_calls(lambda runner=runner, x=x: runner(x), runs=runs, warmup=warmup)
+        runner, timing = timed
         gflops_per_s = flops / 1e9 / (timing.median_ms / 1000.0)
         row.update(
             latency_ms=timing.median_ms, p90_ms=timing.p90_ms, min_ms=timing.min_ms, fps=timing.fps,
@@ -130,6 +129,17 @@ def benchmark_cell(
     return rows, (best[1] if best else None)
 
 
+def time_backend(name: str, model: nn.Module, example: torch.Tensor, runs: int, warmup: int,
+                 threads: int) -> tuple[Runner, Timing] | Skipped:
+    """Return backend ``name``'s runner and its latency on ``example`` (converted once, outside the timed
+    calls), or :class:`Skipped` where the backend cannot run here."""
+    runner = prepare_backend(name, model, example, threads)
+    if isinstance(runner, Skipped):
+        return runner
+    x = runner.convert_input(example)
+    return runner, time_calls(lambda: runner(x), runs=runs, warmup=warmup)
+
+
 def best_latency(model: nn.Module, height: int, width: int, backends: Sequence[str], runs: int, warmup: int,
                  threads: int) -> dict[str, Any]:
     """Return the batch-1 latency of ``model`` at ``height`` × ``width`` on the fastest of ``backends``.
@@ -146,12 +156,11 @@ def best_latency(model: nn.Module, height: int, width: int, backends: Sequence[s
     best: dict[str, Any] | None = None
     skipped: dict[str, str] = {}
     for name in backends:
-        runner = prepare_backend(name, model, example, threads)
-        if isinstance(runner, Skipped):
-            skipped[name] = runner.reason
+        timed = time_backend(name, model, example, runs, warmup, threads)
+        if isinstance(timed, Skipped):
+            skipped[name] = timed.reason
             continue
-        x = runner.convert_input(example)
-        timing = time_calls(lambda runner=runner, x=x: runner(x), runs=runs, warmup=warmup)
+        runner, timing = timed
         if best is None or timing.median_ms < best["latency_ms"]:
             best = {"latency_ms": timing.median_ms, "fps": timing.fps, "backend": name}
         del runner

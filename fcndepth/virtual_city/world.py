@@ -353,20 +353,13 @@ def _park_block(prims: PrimitiveList, rng: np.random.Generator, bx0, bx1, by0, b
 
 def blocks(roads: RoadGrid) -> list[tuple[float, float, float, float]]:
     """Return the (x0, x1, y0, y1) of every block between the sidewalks of neighbouring roads."""
-    out = []
-    for i in range(len(roads.x_m) - 1):
-        x0 = roads.x_m[i] + roads.x_half_m[i] + roads.x_sidewalk_m[i]
-        x1 = roads.x_m[i + 1] - roads.x_half_m[i + 1] - roads.x_sidewalk_m[i + 1]
-        for j in range(len(roads.y_m) - 1):
-            y0 = roads.y_m[j] + roads.y_half_m[j] + roads.y_sidewalk_m[j]
-            y1 = roads.y_m[j + 1] - roads.y_half_m[j + 1] - roads.y_sidewalk_m[j + 1]
-            if x1 - x0 > 10 and y1 - y0 > 10:
-                out.append((float(x0), float(x1), float(y0), float(y1)))
-    return out
+    return [(x0, x1, y0, y1) for x0, x1 in road_segments(roads, along_y=False)
+            for y0, y1 in road_segments(roads, along_y=True) if x1 - x0 > 10 and y1 - y0 > 10]
 
 
-def road_segments(roads: RoadGrid, along_y: bool, i: int) -> list[tuple[float, float]]:
-    """Return the (lo, hi) stretches of road ``i`` between the sidewalks of neighbouring crossing roads."""
+def road_segments(roads: RoadGrid, along_y: bool) -> list[tuple[float, float]]:
+    """Return the (lo, hi) stretches of the roads along y (``along_y``) or along x between the sidewalks of
+    neighbouring crossing roads: the same for every road of that direction, and the blocks' sides."""
     if along_y:
         cross, half, walk = roads.y_m, roads.y_half_m, roads.y_sidewalk_m
     else:
@@ -386,8 +379,9 @@ def _closed_streets(prims: PrimitiveList, rng: np.random.Generator, roads: RoadG
     out = []
     for along_y, centres, halves, walks in ((True, roads.x_m, roads.x_half_m, roads.x_sidewalk_m),
                                             (False, roads.y_m, roads.y_half_m, roads.y_sidewalk_m)):
+        segments = road_segments(roads, along_y)
         for i, (c, h, w) in enumerate(zip(centres, halves, walks)):
-            for lo, hi in road_segments(roads, along_y, i):
+            for lo, hi in segments:
                 if hi - lo < 30.0 or rng.random() >= cfg.closed_street_fraction:
                     continue
                 depth = rng.uniform(8.0, 20.0)

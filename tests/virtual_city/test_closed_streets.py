@@ -45,7 +45,7 @@ class TestClosedStreets:
         world = generate_world(3, CLOSED)
         roads = world.roads
         expected = sum(hi - lo >= 30.0 for along_y, n in ((True, len(roads.x_m)), (False, len(roads.y_m)))
-                       for i in range(n) for lo, hi in road_segments(roads, along_y, i))
+                       for _ in range(n) for lo, hi in road_segments(roads, along_y))
         assert len(world.closures) == expected > 0
         for b in world.closures:
             x0, x1, y0, y1 = _closure_box(world, b)
