@@ -63,9 +63,17 @@ class EvalContext:
     def loader(self, batch_size: int, num_workers: int = 0, extra: frozenset[str] = frozenset()) -> DataLoader:
         """Return the in-order loader of the items with :attr:`fields` plus ``extra`` (obstacle truth's maps).
 
+        A source whose ground truth keeps each frame's own size (``frame_sized_truth``: KITTI object frames at
+        ``gt_resolution=full``) is loaded one frame at a time whatever ``batch_size`` says, since such frames
+        cannot be stacked; the metrics are per image either way.
+
         Raises:
             DataError: if the dataset is empty.
         """
+        if batch_size > 1 and bool(getattr(self.source, "frame_sized_truth", False)):
+            log.info("%s: ground truth at each frame's own size, so frames are evaluated one at a time "
+                     "(batch size 1 instead of %d)", self.source.describe(), batch_size)
+            batch_size = 1
         return make_loader(self.items(self.fields | extra), batch_size, num_workers)
 
 

@@ -13,17 +13,22 @@ import torch
 from fcndepth.checkpoint import load_checkpoint, save_checkpoint
 from fcndepth.device import cpu_has_fast_bf16
 from fcndepth.errors import CheckpointError, ConfigError, DataError
+from fcndepth.flow.normalize import FlowNormalization
+from fcndepth.losses import LogRMSELoss
 from fcndepth.training.optim import lr_factor
 from fcndepth.training.rng import capture_rng, restore_rng
 from fcndepth.training.sampling import ResumableSampler
 from fcndepth.training.settings import TrainerSettings
+from fcndepth.training.trainer import Trainer
 from tests.training_helpers import (
+    SMALL_MODEL,
     BrightnessJitter,
     InterruptAt,
     PairDataset,
     assert_same_weights,
     history_without_timing,
     make_trainer,
+    meta,
 )
 
 
@@ -64,6 +69,34 @@ class TestPairRecipe:
         assert not torch.allclose(seen[0.0], seen[1.0], atol=1e-3)  # every pair recoloured
         # Recolouring keeps each pixel's brightest channel's value (HSV V) unless the saturation was clipped.
         assert float((seen[1.0].amax(1) - seen[0.0].amax(1)).abs().mean()) < 0.05
+
+    def test_blanked_images_reach_the_network_and_motionless_pairs_keep_theirs(self, tmp_path):
+        seen = []
+
+        def record(module, args):
+            seen.append(args[0].detach().clone())
+
+        for static in (0.0, 1.0):
+            seen.clear()
+            trainer = make_trainer(tmp_path / str(static), epochs=1, image_drop_prob=1.0, static_pair_prob=static)
+            hook = trainer.model.register_forward_pre_hook(record)
+            trainer.fit(PairDataset(4))
+            hook.remove()
+            rgb = torch.cat([x[:, :3] for x in seen[:2]])  # the training steps, before validation
+            flat = rgb.amax(dim=(2, 3)) - rgb.amin(dim=(2, 3))
+            if static == 0.0:
+                assert float(flat.max()) < 1e-6  # every pair with motion: a flat grey image
+            else:
+                assert float(flat.min()) > 0.1  # motionless pairs keep their image (nothing else to read)
+
+    def test_image_drop_needs_a_flow_model(self, tmp_path):
+        from fcndepth.models.fcn import DepthFCN
+
+        with pytest.raises(ConfigError, match="image_drop_prob"):
+            Trainer(model=DepthFCN(inputs="image", widths=(4, 4, 4, 4, 4)), loss_fn=LogRMSELoss(0.5, 200.0),
+                    settings=TrainerSettings(image_drop_prob=0.5), flow_backend=None,
+                    flow_norm=FlowNormalization(), device=torch.device("cpu"), out_dir=tmp_path, meta=meta(),
+                    model_config=SMALL_MODEL)
 
     def test_mirrored_pairs_come_with_mirrored_k(self, tmp_path):
         trainer = make_trainer(tmp_path, epochs=2, hflip_prob=0.5)

@@ -19,3 +19,6 @@ street_half_width_m: 0.0
 # Rescale each map so that the road just ahead lies at the flat road's depth: the camera height sets the scale
 # (fcndepth.models.camera.anchor_to_road; car cameras only).
 road_anchor: false
+# Normalisation after each convolution but the last: none (the paper's) | batch | instance | ibn (IBN-Net: half
+# the channels per image in the first three stages; docs/models.md).
+norm: none

@@ -14,3 +14,5 @@ camera_height_m: 1.65
 ground_prior: true
 # The prior's depth at and above the horizon (the KITTI protocol's cap).
 ground_prior_far_m: 80.0
+# Normalisation after each convolution but the last: none (the paper's) | batch | instance | ibn (docs/models.md).
+norm: none

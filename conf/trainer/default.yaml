@@ -47,3 +47,6 @@ tensorboard: false
 # largest zoom (fcndepth.training.pairs.zoom_pairs; docs/training.md).
 zoom_prob: 0.0
 max_zoom: 1.3
+# Share of the training pairs with motion whose image a flow network sees as a flat grey (modality dropout: it
+# must read depth from the flow there; fcndepth.training.pairs.blank_images; docs/training.md).
+image_drop_prob: 0.0

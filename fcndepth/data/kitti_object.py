@@ -136,6 +136,15 @@ class KittiObjectSource:
         """Return the keys every item has beyond the images, K, has_prev and name."""
         return frozenset({"depth", "valid", "depth_full", "valid_full", "full_hw"})
 
+    @property
+    def frame_sized_truth(self) -> bool:
+        """Return whether ``depth``/``valid`` keep each frame's own size (``gt_resolution="full"``).
+
+        KITTI's frames differ in size (1224-1242 × 370-376 px), so such items cannot be stacked into one
+        batch; evaluation loops over them one at a time (:meth:`fcndepth.eval_setup.EvalContext.loader`).
+        """
+        return self.gt_resolution == "full"
+
     def describe(self) -> str:
         """Return one line for table captions: layout, frames, ground truth and resolution."""
         frames = "all frames" if self.frames is None else f"{len(self.frames)} frames"

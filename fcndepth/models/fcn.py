@@ -29,6 +29,7 @@ from fcndepth.models.layers import (
     check_depth_range,
     check_model_input,
     checks_enabled,
+    norm_layer,
     positive_ints,
     upconv,
 )
@@ -63,6 +64,9 @@ class DepthFCN(Encoder):
             view of the ground is not a road ``camera_height_m`` below it.
         min_depth_m: nearest depth the network can output.
         max_depth_m: farthest depth the network can output.
+        norm: normalisation after each convolution but the last: ``"none"`` (the paper's network), ``"batch"``,
+            ``"instance"`` (per image) or ``"ibn"`` (IBN-Net: half the channels per image in the first three
+            encoder stages, batch normalisation elsewhere; :func:`fcndepth.models.layers.norm_layer`).
 
     The camera options live in ``self.cues`` (:class:`~fcndepth.models.camera.CameraCues`, shared with
     :class:`~fcndepth.models.fast.FastDepthFCN`).
@@ -97,12 +101,13 @@ class DepthFCN(Encoder):
         ground_prior_far_m: float = 80.0,
         street_half_width_m: float = 0.0,
         road_anchor: bool = False,
+        norm: str = "none",
     ) -> None:
         in_channels = input_channels(str(inputs))
         min_depth_m, max_depth_m = check_depth_range(min_depth_m, max_depth_m, "model")
         cues = CameraCues(min_depth_m, max_depth_m, camera_channels, camera_height_m, ground_prior,
                           ground_prior_far_m, street_half_width_m, road_anchor)
-        super().__init__(in_channels + cues.extra_channels, widths)
+        super().__init__(in_channels + cues.extra_channels, widths, norm=norm)
         self.cues = cues
         self.inputs = str(inputs)
         self.in_channels = in_channels
@@ -115,8 +120,10 @@ class DepthFCN(Encoder):
 
         d1, d2 = self.decoder_widths
         extra3, extra2 = (self.widths[2], self.widths[1]) if self.skip else (0, 0)
-        self.up1 = nn.Sequential(upconv(self.widths[4], d1, 2), nn.ReLU(inplace=True))
-        self.up2 = nn.Sequential(upconv(d1 + extra3, d2, 2), nn.ReLU(inplace=True))
+        self.up1 = nn.Sequential(upconv(self.widths[4], d1, 2), *norm_layer(self.norm, d1, False),
+                                 nn.ReLU(inplace=True))
+        self.up2 = nn.Sequential(upconv(d1 + extra3, d2, 2), *norm_layer(self.norm, d2, False),
+                                 nn.ReLU(inplace=True))
         self.up3 = upconv(d2 + extra2, 1, 4)
         self.head = LogDepthHead(self.min_depth_m, self.max_depth_m)
         # Zero bias and small weights in the last layer: the untrained net predicts about the geometric
@@ -155,5 +162,6 @@ class DepthFCN(Encoder):
         """Return the settings shown by ``print(model)``."""
         return (
             f"inputs={self.inputs!r}, widths={self.widths}, decoder_widths={self.decoder_widths}, skip={self.skip}, "
+            f"norm={self.norm!r}, "
             f"depth_range_m=({self.min_depth_m}, {self.max_depth_m})"
         )

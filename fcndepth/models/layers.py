@@ -24,6 +24,9 @@ from fcndepth.checks import check_shape
 from fcndepth.errors import ConfigError, ShapeError
 
 ENCODER_STRIDES = (2, 2, 2, 1, 2)
+# With norm="ibn", the first this-many encoder stages normalise half their channels per image (IBN-Net puts
+# instance normalisation in the shallow layers, where appearance lives, and keeps the deep ones batch-normalised).
+IBN_STAGES = 3
 
 
 def positive_ints(values: Sequence[int], length: int, field: str) -> tuple[int, ...]:
@@ -41,11 +44,66 @@ def positive_ints(values: Sequence[int], length: int, field: str) -> tuple[int, 
     return out
 
 
-def conv3x3_relu(in_channels: int, out_channels: int, stride: int = 1, separable: bool = False) -> nn.Sequential:
-    """Return a 3×3 convolution (padding 1, the given stride) followed by ReLU.
+NORMS = ("none", "batch", "instance", "ibn")
+
+
+def check_norm(norm: str) -> str:
+    """Return ``norm`` after checking it is one of :data:`NORMS`.
+
+    Raises:
+        ConfigError: on another value (the message names ``model.norm``).
+    """
+    if str(norm) not in NORMS:
+        raise ConfigError(f"model.norm: expected one of {', '.join(NORMS)}, got {norm!r}")
+    return str(norm)
+
+
+class HalfInstanceNorm(nn.Module):
+    """Normalise the first half of the channels per image (instance norm), the rest over the batch (IBN-Net's IBN-a).
+
+    Instance normalisation removes each image's own feature contrast and brightness, the part of appearance that
+    differs between rendered and real frames; batch normalisation keeps what the other half of the channels
+    carries across images (Pan et al., "Two at Once", ECCV 2018). Both halves are affine.
+    """
+
+    def __init__(self, channels: int) -> None:
+        super().__init__()
+        self.split = int(channels) // 2
+        self.inorm = nn.InstanceNorm2d(self.split, affine=True)
+        self.bnorm = nn.BatchNorm2d(int(channels) - self.split)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Return ``x`` (B, C, H, W) normalised, the same shape."""
+        a, b = torch.split(x, [self.split, x.shape[1] - self.split], dim=1)
+        return torch.cat([self.inorm(a.contiguous()), self.bnorm(b.contiguous())], dim=1)
+
+
+def norm_layer(norm: str, channels: int, instance: bool) -> list[nn.Module]:
+    """Return the normalisation layer for ``channels`` after a convolution (an empty list for ``"none"``).
+
+    ``"batch"``: BatchNorm2d. ``"instance"``: InstanceNorm2d (affine, per image). ``"ibn"``:
+    :class:`HalfInstanceNorm` where ``instance`` is true (the shallow stages), else BatchNorm2d.
+    """
+    norm = check_norm(norm)
+    if norm == "none":
+        return []
+    if norm == "instance":
+        return [nn.InstanceNorm2d(channels, affine=True)]
+    if norm == "ibn" and instance:
+        return [HalfInstanceNorm(channels)]
+    return [nn.BatchNorm2d(channels)]
+
+
+def conv3x3_relu(
+    in_channels: int, out_channels: int, stride: int = 1, separable: bool = False, norm: str = "none",
+    instance: bool = False,
+) -> nn.Sequential:
+    """Return a 3×3 convolution (padding 1, the given stride), an optional normalisation, then ReLU.
 
     With ``separable`` the convolution is depthwise 3×3 → ReLU → pointwise 1×1 (MobileNet style), so the
-    weights sit at indices 0 and 2 of the returned ``nn.Sequential``.
+    weights sit at indices 0 and 2 of the returned ``nn.Sequential``. ``norm`` and ``instance`` pick the
+    normalisation after the (last) convolution (:func:`norm_layer`); with ``"none"`` there is none, as in the
+    paper, and the state-dict keys are those of every checkpoint before the option existed.
     """
     if separable:
         layers: list[nn.Module] = [
@@ -55,7 +113,7 @@ def conv3x3_relu(in_channels: int, out_channels: int, stride: int = 1, separable
         ]
     else:
         layers = [nn.Conv2d(in_channels, out_channels, 3, stride=stride, padding=1)]
-    return nn.Sequential(*layers, nn.ReLU(inplace=True))
+    return nn.Sequential(*layers, *norm_layer(norm, out_channels, instance), nn.ReLU(inplace=True))
 
 
 class Encoder(nn.Module):
@@ -77,6 +135,9 @@ class Encoder(nn.Module):
         widths: output channels of the five stages.
         strides: stride of each stage.
         separable: depthwise 3×3 + pointwise 1×1 convolutions in the stages after the first.
+        norm: normalisation after each stage's convolution: ``"none"`` (the paper's), ``"batch"``,
+            ``"instance"`` or ``"ibn"`` (half instance, half batch in the first :data:`IBN_STAGES` stages, batch
+            after them; :func:`norm_layer`).
 
     Raises:
         ConfigError: on width or stride lists that are not five positive integers.
@@ -99,14 +160,17 @@ class Encoder(nn.Module):
         widths: Sequence[int],
         strides: Sequence[int] = ENCODER_STRIDES,
         separable: bool = False,
+        norm: str = "none",
     ) -> None:
         super().__init__()
+        self.norm = check_norm(norm)
         self.num_ch_enc = positive_ints(widths, 5, "model.widths")
         self.strides = positive_ints(strides, 5, "encoder strides")
         self.downsample = math.prod(self.strides)
         chans = (int(in_channels), *self.num_ch_enc)
         self.enc1, self.enc2, self.enc3, self.enc4, self.enc5 = (
-            conv3x3_relu(chans[i], chans[i + 1], self.strides[i], separable=bool(separable) and i > 0)
+            conv3x3_relu(chans[i], chans[i + 1], self.strides[i], separable=bool(separable) and i > 0,
+                         norm=self.norm, instance=i < IBN_STAGES)
             for i in range(5)
         )
 

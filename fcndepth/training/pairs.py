@@ -18,6 +18,11 @@
   follows (``f → s·f``, the principal point moves with the window), depth and pose are unchanged, the exact
   flow is multiplied by the zoom. The city renders one focal length and one horizon row; real cameras (and
   KITTI's own crops and resizes) vary both, and a network that reads the camera channels learns them from K.
+- :func:`blank_images` hides the appearance of chosen pairs from a flow network: the RGB channels of its input
+  become a flat grey of each channel's mean, after the flow has been computed from the real frames, so those
+  pairs can be solved only from the motion and the camera cues (modality dropout). Motion transfers from the
+  city to real roads and appearance does not yet; a network that may always read the image never has to learn
+  depth from motion.
 """
 
 from __future__ import annotations
@@ -203,3 +208,17 @@ def zoom_pairs(batch: Mapping[str, Any], mask: torch.Tensor, generator: torch.Ge
         K[idx, 1, 2] = sk * (K[idx, 1, 2] - y0k + 0.5) - 0.5
         out["K"] = K
     return out
+
+
+def blank_images(x: torch.Tensor, mask: torch.Tensor, image_channels: int = 3) -> torch.Tensor:
+    """Return a copy of the network input ``x`` (B, C, H, W) with the first ``image_channels`` channels of the
+    rows where ``mask`` (B,) is True replaced by their per-image mean (a flat grey of the image's brightness).
+
+    The other channels (the flow) are unchanged.
+    """
+    if not bool(mask.any()):
+        return x
+    image = x[:, :image_channels]
+    flat = image.mean(dim=(2, 3), keepdim=True).expand_as(image)
+    blanked = torch.where(mask.view(-1, 1, 1, 1).to(x.device), flat, image)
+    return torch.cat([blanked, x[:, image_channels:]], dim=1)

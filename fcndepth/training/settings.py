@@ -52,6 +52,9 @@ class TrainerSettings:
         zoom_prob: share of training pairs zoomed into a random window, K adjusted
             (:func:`fcndepth.training.pairs.zoom_pairs`).
         max_zoom: the largest zoom factor (uniform in [1, max_zoom]).
+        image_drop_prob: share of the training pairs with motion whose image a flow network sees as a flat
+            grey, so that it learns depth from the flow (:func:`fcndepth.training.pairs.blank_images`); drawn
+            after the motionless pairs, which keep their image.
         tensorboard: also write the history as a TensorBoard log in ``<run>/tensorboard`` (optional extra).
 
     Raises:
@@ -85,6 +88,7 @@ class TrainerSettings:
     recolour_prob: float = 0.0
     zoom_prob: float = 0.0
     max_zoom: float = 1.3
+    image_drop_prob: float = 0.0
     tensorboard: bool = False
 
     def __post_init__(self) -> None:
@@ -111,7 +115,7 @@ class TrainerSettings:
             raise ConfigError(f"trainer.lr_min_factor must be in [0, 1], got {self.lr_min_factor}")
         if any(not 0 < m < 1 for m in self.lr_milestones) or list(self.lr_milestones) != sorted(self.lr_milestones):
             raise ConfigError(f"trainer.lr_milestones must be increasing fractions in (0, 1), got {self.lr_milestones}")
-        for name in ("hflip_prob", "static_pair_prob", "recolour_prob", "zoom_prob"):
+        for name in ("hflip_prob", "static_pair_prob", "recolour_prob", "zoom_prob", "image_drop_prob"):
             if not 0.0 <= float(getattr(self, name)) <= 1.0:
                 raise ConfigError(f"trainer.{name} must be in [0, 1], got {getattr(self, name)}")
         if not 1.0 <= float(self.max_zoom) <= 4.0:

@@ -33,7 +33,7 @@ from fcndepth.io.atomic import write_json_atomic
 from fcndepth.training.distributed import DistInfo, mean_over_processes
 from fcndepth.training.epoch_totals import EpochTotals
 from fcndepth.training.optim import build_optimizer, build_scheduler
-from fcndepth.training.pairs import draw_mask, hflip_pairs, recolour_pairs, static_pairs, zoom_pairs
+from fcndepth.training.pairs import blank_images, draw_mask, hflip_pairs, recolour_pairs, static_pairs, zoom_pairs
 from fcndepth.training.resume import check_resumable, resolve_resume
 from fcndepth.training.rng import capture_rng, restore_rng
 from fcndepth.training.sampling import ResumableSampler
@@ -105,6 +105,9 @@ class Trainer:
         # Validation runs bf16 without gradients: the same layout and ReLU as prepare_model gives inference.
         self.model = apply_precision(model.to(self.device), self.device, self.precision)
         self.inputs = model.inputs
+        if settings.image_drop_prob > 0 and self.inputs == "image":
+            raise ConfigError(f"trainer.image_drop_prob={settings.image_drop_prob}: the model reads the image alone "
+                              "(inputs image), so blanking it leaves nothing to learn from; set it to 0")
         self.loss_fn = loss_fn
         self.flow_backend = flow_backend
         self.flow_norm = flow_norm
@@ -192,6 +195,11 @@ class Trainer:
         if self.augment is not None:
             image_t, image_prev = self.augment(image_t, image_prev, depth=batch["depth"], generator=self.aug_gen)
         x = model_input(self.inputs, image_t, image_prev, self.flow_backend, self.flow_norm, batch)
+        drop = draw_mask(x.shape[0], self.settings.image_drop_prob, self.aug_gen)
+        if drop is not None:
+            if isinstance(batch.get("has_prev"), torch.Tensor):
+                drop = drop & batch["has_prev"].to(drop.device).bool()
+            x = blank_images(x, drop)
         if self.precision == "bf16":
             x = x.contiguous(memory_format=torch.channels_last)
         with autocast(self.device, self.precision):

@@ -322,3 +322,24 @@ class TestBadInput:
             KittiObjectSource("x", frames=["000001", 1])
         with pytest.raises(ValueError, match="split 'train'"):
             KittiObjectSource(str(shared_path("kitti_object"))).dataset("train")
+
+
+def test_frames_of_different_sizes_are_evaluated_one_at_a_time():
+    # The shared frames are 1224×370 and 1242×375: at gt_resolution=full their depth maps cannot be stacked,
+    # so the evaluation loader takes one frame at a time (a sweep with task.batch_size=8 failed in collate).
+    from fcndepth.eval_setup import EvalContext
+    from fcndepth.flow.normalize import FlowNormalization
+
+    root = shared_path("kitti_object")
+    sizes = set()
+    for gt_resolution, batch in (("full", 1), ("network", 8)):
+        src = KittiObjectSource(root=str(root), gt_resolution=gt_resolution)
+        ctx = EvalContext(ckpt=Path("unused.pt"), model=torch.nn.Identity(), meta={}, name="n",
+                          device=torch.device("cpu"), precision="fp32", flow_norm=FlowNormalization(), source=src,
+                          folder=None, split="test", dataset=src.dataset("test"), flow_backend=None)
+        assert src.frame_sized_truth == (gt_resolution == "full")
+        loader = ctx.loader(8)
+        assert loader.batch_size == batch
+        if gt_resolution == "full":
+            sizes = {tuple(b["depth"].shape[-2:]) for b in loader}
+    assert len(sizes) > 1  # the shared sample does mix frame sizes

@@ -8,6 +8,7 @@ import torch
 from fcndepth.augment.warp import backward_warp
 from fcndepth.training.pairs import (
     CHANNEL_ORDERS,
+    blank_images,
     draw_mask,
     hflip_pairs,
     recolour,
@@ -243,3 +244,29 @@ class TestZoom:
             TrainerSettings(max_zoom=0.5)
         with pytest.raises(ConfigError, match="zoom_prob"):
             TrainerSettings(zoom_prob=2.0)
+
+
+class TestBlankImages:
+    def test_masked_rows_become_their_mean_and_flow_stays(self) -> None:
+        g = torch.Generator().manual_seed(3)
+        x = torch.rand(3, 5, 4, 6, generator=g)
+        out = blank_images(x, torch.tensor([False, True, False]))
+        # By hand for row 1: each of the three image channels is its own spatial mean everywhere.
+        for c in range(3):
+            np.testing.assert_allclose(out[1, c].numpy(), np.full((4, 6), x[1, c].numpy().mean()), rtol=1e-6)
+        assert torch.equal(out[1, 3:], x[1, 3:])  # the flow is untouched
+        assert torch.equal(out[0], x[0]) and torch.equal(out[2], x[2])  # unmasked rows untouched
+        assert not torch.equal(out, x)
+
+    def test_no_mask_is_the_same_tensor(self) -> None:
+        x = torch.rand(2, 5, 4, 4)
+        assert blank_images(x, torch.zeros(2, dtype=torch.bool)) is x
+
+    def test_settings_range(self) -> None:
+        import pytest
+
+        from fcndepth.errors import ConfigError
+        from fcndepth.training.settings import TrainerSettings
+
+        with pytest.raises(ConfigError, match="image_drop_prob"):
+            TrainerSettings(image_drop_prob=-0.1)
