@@ -1,8 +1,9 @@
 # A KITTI object-benchmark folder (image_2/, velodyne/, calib/, optional label_2/ and prev_2/), e.g. the
 # benchmark's training/ folder or the 8-frame sample in ../shared/data/kitti_object, as one test split with
 # sparse LiDAR ground truth projected into camera 2 (docs/kitti.md, "KITTI object benchmark folders").
-#   python -m fcndepth task=evaluate data=kitti_object data.root=/path/to/object/training task.batch_size=1 \
-#       metrics=kitti_garg ckpt=PATH
+#   python -m fcndepth task=evaluate data=kitti_object data.root=/path/to/object/training metrics=kitti_garg \
+#       ckpt=PATH
+# (frames of different sizes are scored one at a time: their ground truth keeps each frame's size)
 _target_: fcndepth.data.kitti_object.KittiObjectSource
 # The folder holding image_2/, velodyne/, calib/ (or set KITTI_OBJECT_ROOT).
 root: ${oc.env:KITTI_OBJECT_ROOT,null}
