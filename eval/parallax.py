@@ -20,8 +20,10 @@ import argparse
 from collections.abc import Iterable
 
 import numpy as np
+import torch
 
 from fcndepth.errors import ShapeError
+from fcndepth.models.camera import street_depth
 
 # Pixels nearer the principal point than this (px), or with a radial flow below MIN_FLOW_PX, carry no usable
 # parallax (the focus of expansion, and points too far to move).
@@ -67,14 +69,6 @@ def parallax_depth(flow: np.ndarray, K: np.ndarray, forward_m: float, min_depth_
     return np.where(usable, np.clip(z, min_depth_m, max_depth_m), max_depth_m), usable
 
 
-def flat_road(K: np.ndarray, h: int, w: int, camera_height_m: float = 1.65, far_m: float = 80.0) -> np.ndarray:
-    """Return the (H, W) depth of a road ``camera_height_m`` below a level camera (``far_m`` from the horizon up)."""
-    v = np.arange(h, dtype=np.float64)[:, None] - K[1, 2]
-    with np.errstate(divide="ignore"):
-        road = np.where(v > 0, camera_height_m * K[1, 1] / v, far_m)
-    return np.broadcast_to(np.clip(road, 1e-3, far_m), (h, w)).copy()
-
-
 def delta1(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray) -> float:
     """Return the share of ``mask`` pixels with max(pred / gt, gt / pred) < 1.25 (NaN if the mask is empty)."""
     if not mask.any():
@@ -97,7 +91,9 @@ def score_items(items: Iterable[dict], flows: dict[str, object], max_depth_m: fl
         K = item["K"].numpy().astype(np.float64)
         gt = item["depth"][0].numpy().astype(np.float64)
         mask = item["valid"][0].numpy().astype(bool) & (gt > 1e-3) & (gt <= max_depth_m)
-        road = flat_road(K, *gt.shape, far_m=max_depth_m)
+        # The flat road of the ground_plane baseline (1.65 m below a level camera, max_depth_m from the horizon up).
+        road = street_depth(item["K"][None].float(), 1, *gt.shape, 1.65, max_depth_m, 0.0,
+                            torch.device("cpu"))[0, 0].double().numpy()
         sums["flat road"].append(delta1(road, gt, mask))
         forward = float(np.linalg.norm(item["T_prev_from_t"].numpy()[:3, 3]))
         if forward < 0.05:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from eval.parallax import MIN_RADIUS_PX, delta1, flat_road, parallax_depth
+from eval.parallax import MIN_RADIUS_PX, delta1, parallax_depth
 from fcndepth.errors import ShapeError
 
 K = np.array([[100.0, 0.0, 32.0], [0.0, 100.0, 24.0], [0.0, 0.0, 1.0]])
@@ -50,10 +50,29 @@ def test_zero_flow_is_not_usable_and_bad_shapes_are_refused():
         parallax_depth(np.zeros((2, 8, 8)), K, 0.0)
 
 
-def test_flat_road_and_delta1_by_hand():
-    road = flat_road(K, 48, 64)
-    # Row 34 is 10 px below the principal point: 1.65 · 100 / 10 = 16.5 m; rows at and above it: 80 m.
-    assert road[34, 0] == pytest.approx(16.5) and road[24, 5] == 80.0 and road[0, 0] == 80.0
+def test_delta1_by_hand():
     gt = np.array([[10.0, 10.0, 10.0, 10.0]])
     pred = np.array([[10.0, 12.4, 12.6, 7.0]])
     assert delta1(pred, gt, np.ones_like(gt, bool)) == pytest.approx(0.5)
+
+
+def test_score_items_on_a_scene_of_road_and_wall():
+    # Below row 34 the road 1.65 m under the camera (1.65 · 100 / (v − 24) m), above it a wall at 12 m: the flat
+    # road gets the road rows right and the wall rows wrong; parallax from the exact flow gets every row right.
+    import torch
+
+    v = np.arange(48, dtype=np.float64)[:, None]
+    depth = np.where(v > 34, 1.65 * 100.0 / np.maximum(v - 24.0, 1e-9), 12.0) * np.ones((1, 64))
+    forward = 1.5
+    T = np.eye(4)
+    T[2, 3] = forward
+    item = {"K": torch.tensor(K, dtype=torch.float32), "depth": torch.tensor(depth[None], dtype=torch.float32),
+            "valid": torch.ones(1, 48, 64, dtype=torch.bool), "T_prev_from_t": torch.tensor(T, dtype=torch.float32),
+            "flow_gt": torch.tensor(_scene_flow(depth, forward), dtype=torch.float32)}
+    from eval.parallax import score_items
+
+    result = score_items([item], {"exact": "gt"})
+    road_rows = (v[:, 0] > 34).sum() / 48.0
+    assert result["flat road"] == pytest.approx(road_rows, abs=1e-6)
+    assert result["exact usable"] == pytest.approx(1.0)
+    assert 0.5 < result["exact: share of pixels usable"] < 1.0
