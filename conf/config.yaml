@@ -3,12 +3,13 @@
 defaults:
   - task: train_eval
   - paths: default
+  # metrics before data: a data option may bring its own protocol (data=kitti_object overrides it with kitti_garg).
+  - metrics: default
   - data: virtual_city
   - model: fcn_flow_prior
   - flow: dis
   - loss: log_rmse
   - trainer: default
-  - metrics: default
   # Obstacle measures (object distances, sector alarms) wherever the data has their truth; "~obstacles": off.
   - obstacles: default
   - augment: none

@@ -70,11 +70,21 @@ class EvalContext:
         Raises:
             DataError: if the dataset is empty.
         """
-        if batch_size > 1 and bool(getattr(self.source, "frame_sized_truth", False)):
-            log.info("%s: ground truth at each frame's own size, so frames are evaluated one at a time "
-                     "(batch size 1 instead of %d)", self.source.describe(), batch_size)
-            batch_size = 1
-        return make_loader(self.items(self.fields | extra), batch_size, num_workers)
+        return make_loader(self.items(self.fields | extra), stackable_batch_size(self.source, batch_size),
+                           num_workers)
+
+
+def stackable_batch_size(source: Any, batch_size: int) -> int:
+    """Return ``batch_size``, or 1 (logged) for a source whose ground truth keeps each frame's own size.
+
+    Such frames (``frame_sized_truth``: KITTI object frames at ``gt_resolution=full``, 1224×370 to 1242×375)
+    cannot be stacked into one batch; the metrics are per image either way.
+    """
+    if batch_size > 1 and bool(getattr(source, "frame_sized_truth", False)):
+        log.info("%s: ground truth at each frame's own size, so frames are evaluated one at a time "
+                 "(batch size 1 instead of %d)", source.describe(), batch_size)
+        return 1
+    return int(batch_size)
 
 
 def resolve_split(source: Any, split: str | None) -> str:

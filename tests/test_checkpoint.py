@@ -349,3 +349,6 @@ class TestConfigHash:
         assert config_hash(self.BASE) == config_hash(newer)
         assert config_hash(self.BASE) != config_hash({**newer, "model": {"widths": [1, 2], "road_anchor": True}})
         assert config_hash(self.BASE) != config_hash({**newer, "trainer": {"lr": 1e-3, "zoom_prob": 0.5}})
+        styled = {**newer, "model": {"widths": [1, 2], "style_aug": "none", "style_aug_p": 0.5}}
+        assert config_hash(self.BASE) == config_hash(styled)
+        assert config_hash(self.BASE) != config_hash({**newer, "model": {"widths": [1, 2], "style_aug": "dsu"}})

@@ -22,3 +22,8 @@ road_anchor: false
 # Normalisation after each convolution but the last: none (the paper's) | batch | instance | ibn (IBN-Net: half
 # the channels per image in the first three stages; docs/models.md).
 norm: none
+# While training, perturb the feature statistics after the first three encoder stages: none | mixstyle (mix each
+# image's style with another's) | dsu (move it by the batch's spread); no weights, evaluation untouched
+# (docs/models.md).
+style_aug: none
+style_aug_p: 0.5

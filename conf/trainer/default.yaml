@@ -50,3 +50,6 @@ max_zoom: 1.3
 # Share of the training pairs with motion whose image a flow network sees as a flat grey (modality dropout: it
 # must read depth from the flow there; fcndepth.training.pairs.blank_images; docs/training.md).
 image_drop_prob: 0.0
+# Keep an exponential moving average of the weights with this decay (e.g. 0.99: about the last 100 steps) and give
+# it to validation, best.pt and inference (fcndepth.training.ema; docs/training.md). null: the last step's weights.
+ema_decay: null

@@ -67,6 +67,11 @@ class DepthFCN(Encoder):
         norm: normalisation after each convolution but the last: ``"none"`` (the paper's network), ``"batch"``,
             ``"instance"`` (per image) or ``"ibn"`` (IBN-Net: half the channels per image in the first three
             encoder stages, batch normalisation elsewhere; :func:`fcndepth.models.layers.norm_layer`).
+        style_aug: ``"none"`` (the paper's), ``"mixstyle"`` or ``"dsu"``: while training, perturb the feature
+            statistics after the first three encoder stages (:class:`~fcndepth.models.layers.StyleAugment`), so
+            that depth cannot hang on the rendered images' own contrast and colour; no weights, and evaluation
+            is untouched.
+        style_aug_p: the probability that each of those stages perturbs a training batch.
 
     The camera options live in ``self.cues`` (:class:`~fcndepth.models.camera.CameraCues`, shared with
     :class:`~fcndepth.models.fast.FastDepthFCN`).
@@ -102,12 +107,15 @@ class DepthFCN(Encoder):
         street_half_width_m: float = 0.0,
         road_anchor: bool = False,
         norm: str = "none",
+        style_aug: str = "none",
+        style_aug_p: float = 0.5,
     ) -> None:
         in_channels = input_channels(str(inputs))
         min_depth_m, max_depth_m = check_depth_range(min_depth_m, max_depth_m, "model")
         cues = CameraCues(min_depth_m, max_depth_m, camera_channels, camera_height_m, ground_prior,
                           ground_prior_far_m, street_half_width_m, road_anchor)
-        super().__init__(in_channels + cues.extra_channels, widths, norm=norm)
+        super().__init__(in_channels + cues.extra_channels, widths, norm=norm, style_aug=style_aug,
+                         style_aug_p=style_aug_p)
         self.cues = cues
         self.inputs = str(inputs)
         self.in_channels = in_channels
@@ -162,6 +170,6 @@ class DepthFCN(Encoder):
         """Return the settings shown by ``print(model)``."""
         return (
             f"inputs={self.inputs!r}, widths={self.widths}, decoder_widths={self.decoder_widths}, skip={self.skip}, "
-            f"norm={self.norm!r}, "
+            f"norm={self.norm!r}, style_aug={self.style.mode!r}, "
             f"depth_range_m=({self.min_depth_m}, {self.max_depth_m})"
         )

@@ -94,6 +94,105 @@ def norm_layer(norm: str, channels: int, instance: bool) -> list[nn.Module]:
     return [nn.BatchNorm2d(channels)]
 
 
+STYLE_AUGS = ("none", "mixstyle", "dsu")
+
+
+def check_style_aug(mode: str, p: float) -> tuple[str, float]:
+    """Return ``(mode, p)`` after checking that ``mode`` is one of :data:`STYLE_AUGS` and ``0 <= p <= 1``.
+
+    Raises:
+        ConfigError: naming ``model.style_aug`` or ``model.style_aug_p``.
+    """
+    if str(mode) not in STYLE_AUGS:
+        raise ConfigError(f"model.style_aug: expected one of {', '.join(STYLE_AUGS)}, got {mode!r}")
+    p = float(p)
+    if not 0.0 <= p <= 1.0:
+        raise ConfigError(f"model.style_aug_p: expected a probability in [0, 1], got {p}")
+    return str(mode), p
+
+
+def feature_style(x: torch.Tensor, eps: float = 1e-6) -> tuple[torch.Tensor, torch.Tensor]:
+    """Return the per-image, per-channel mean and standard deviation of ``x`` (B, C, H, W), each (B, C, 1, 1)."""
+    mu = x.mean(dim=(2, 3), keepdim=True)
+    sig = (x.var(dim=(2, 3), keepdim=True, unbiased=False) + eps).sqrt()
+    return mu, sig
+
+
+def mix_style(x: torch.Tensor, lam: torch.Tensor, perm: torch.Tensor, eps: float = 1e-6) -> torch.Tensor:
+    """Return ``x`` with each image's feature style mixed with another image's (MixStyle).
+
+    Image ``b`` keeps its normalised content and takes the mean ``lam_b mu_b + (1 - lam_b) mu_perm[b]`` and the
+    standard deviation ``lam_b sig_b + (1 - lam_b) sig_perm[b]`` per channel (Zhou et al., "Domain
+    Generalization with MixStyle", ICLR 2021). The statistics are constants for the gradient, as there.
+
+    Args:
+        x: (B, C, H, W) features.
+        lam: (B,) mixing weights in [0, 1] (1 keeps the image's own style).
+        perm: (B,) the index of the image whose style is mixed in.
+    """
+    mu, sig = feature_style(x, eps)
+    mu, sig = mu.detach(), sig.detach()
+    w = lam.to(x.dtype).view(-1, 1, 1, 1)
+    mu_mix = w * mu + (1 - w) * mu[perm]
+    sig_mix = w * sig + (1 - w) * sig[perm]
+    return (x - mu) / sig * sig_mix + mu_mix
+
+
+def style_noise(x: torch.Tensor, z_mu: torch.Tensor, z_sig: torch.Tensor, eps: float = 1e-6) -> torch.Tensor:
+    """Return ``x`` with its feature statistics moved by the batch's own spread of them (DSU).
+
+    Each image's per-channel mean becomes ``mu + z_mu · std_b(mu)`` and its standard deviation
+    ``sig + z_sig · std_b(sig)``, where ``std_b`` is the spread of the statistic over the batch, per channel
+    (Li et al., "Uncertainty Modeling for Out-of-Distribution Generalization", ICLR 2022): styles that no
+    rendered image has, in the directions in which rendered images already differ.
+
+    Args:
+        x: (B, C, H, W) features, B >= 2.
+        z_mu, z_sig: (B, C, 1, 1) standard-normal draws.
+    """
+    mu, sig = feature_style(x, eps)
+    spread_mu = (mu.var(dim=0, keepdim=True, unbiased=False) + eps).sqrt()
+    spread_sig = (sig.var(dim=0, keepdim=True, unbiased=False) + eps).sqrt()
+    return (x - mu) / sig * (sig + z_sig.to(x.dtype) * spread_sig) + (mu + z_mu.to(x.dtype) * spread_mu)
+
+
+class StyleAugment(nn.Module):
+    """Perturb the feature statistics of a batch while training, a style augmentation inside the network.
+
+    With probability ``p`` per call (the whole batch together), ``"mixstyle"`` mixes each image's per-channel
+    feature mean and standard deviation with another image's (:func:`mix_style`, weights drawn from
+    Beta(0.1, 0.1), a random partner) and ``"dsu"`` moves them by Gaussian noise scaled by the batch's spread
+    (:func:`style_noise`). Evaluation (``eval()``), ``"none"`` and batches of one image return the input
+    itself. It has no parameters or buffers: the state-dict keys of a network do not depend on it.
+
+    Args:
+        mode: ``"none"``, ``"mixstyle"`` or ``"dsu"``.
+        p: the probability that a training call perturbs its batch.
+    """
+
+    def __init__(self, mode: str = "none", p: float = 0.5) -> None:
+        super().__init__()
+        self.mode, self.p = check_style_aug(mode, p)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Return ``x`` (B, C, H, W), restyled while training (see the class), else unchanged."""
+        if not self.training or self.mode == "none" or x.shape[0] < 2:
+            return x
+        if float(torch.rand(1)) >= self.p:
+            return x
+        b = x.shape[0]
+        if self.mode == "mixstyle":
+            alpha = torch.full((b,), 0.1, device=x.device)
+            g1, g2 = torch._standard_gamma(alpha), torch._standard_gamma(alpha)
+            return mix_style(x, g1 / (g1 + g2).clamp_min(1e-12), torch.randperm(b, device=x.device))
+        c = x.shape[1]
+        return style_noise(x, torch.randn(b, c, 1, 1, device=x.device), torch.randn(b, c, 1, 1, device=x.device))
+
+    def extra_repr(self) -> str:
+        """Return the settings shown by ``print(model)``."""
+        return f"mode={self.mode!r}, p={self.p}"
+
+
 def conv3x3_relu(
     in_channels: int, out_channels: int, stride: int = 1, separable: bool = False, norm: str = "none",
     instance: bool = False,
@@ -138,6 +237,10 @@ class Encoder(nn.Module):
         norm: normalisation after each stage's convolution: ``"none"`` (the paper's), ``"batch"``,
             ``"instance"`` or ``"ibn"`` (half instance, half batch in the first :data:`IBN_STAGES` stages, batch
             after them; :func:`norm_layer`).
+        style_aug: ``"none"``, ``"mixstyle"`` or ``"dsu"``: perturb the feature statistics after each of the
+            first :data:`IBN_STAGES` stages while training (:class:`StyleAugment`); no weights, no effect in
+            evaluation.
+        style_aug_p: the probability that each of those stages perturbs a training batch.
 
     Raises:
         ConfigError: on width or stride lists that are not five positive integers.
@@ -161,9 +264,12 @@ class Encoder(nn.Module):
         strides: Sequence[int] = ENCODER_STRIDES,
         separable: bool = False,
         norm: str = "none",
+        style_aug: str = "none",
+        style_aug_p: float = 0.5,
     ) -> None:
         super().__init__()
         self.norm = check_norm(norm)
+        self.style = StyleAugment(style_aug, style_aug_p)
         self.num_ch_enc = positive_ints(widths, 5, "model.widths")
         self.strides = positive_ints(strides, 5, "encoder strides")
         self.downsample = math.prod(self.strides)
@@ -176,9 +282,9 @@ class Encoder(nn.Module):
 
     def features(self, x: torch.Tensor) -> list[torch.Tensor]:
         """Return the five stage outputs for ``x``, finest first (unchecked: the calling ``forward`` checks ``x``)."""
-        f1 = self.enc1(x)
-        f2 = self.enc2(f1)
-        f3 = self.enc3(f2)
+        f1 = self.style(self.enc1(x))
+        f2 = self.style(self.enc2(f1))
+        f3 = self.style(self.enc3(f2))
         f4 = self.enc4(f3)
         return [f1, f2, f3, f4, self.enc5(f4)]
 

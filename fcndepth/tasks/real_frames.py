@@ -21,6 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 from fcndepth.eval.figures import qualitative_grid
 from fcndepth.eval.obstacle_report import ObstacleResults
 from fcndepth.eval.report import results_caption
+from fcndepth.eval_setup import stackable_batch_size
 from fcndepth.evaluation import (
     ExampleCollector,
     ObstaclePass,
@@ -79,7 +80,7 @@ def evaluate_real_frames(
     source = instantiate(real.data)
     source.prepare()
     dataset = source.dataset("test")
-    loader = make_loader(dataset, int(real.get("batch_size", 4)), 0)
+    loader = make_loader(dataset, stackable_batch_size(source, int(real.get("batch_size", 4))), 0)
     name = str(meta["model_name"])
     flow_norm = FlowNormalization.from_dict(meta["flow_input"])
     examples = ExampleCollector(int(real.get("num_examples", 4)), stride=max(1, len(dataset) // 4))

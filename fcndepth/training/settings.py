@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from fcndepth.errors import ConfigError
+from fcndepth.training.ema import check_decay
 
 OPTIMIZERS = ("sgd", "adam")
 SCHEDULES = ("step", "cosine", "constant")
@@ -56,6 +57,9 @@ class TrainerSettings:
             grey, so that it learns depth from the flow (:func:`fcndepth.training.pairs.blank_images`); drawn
             after the motionless pairs, which keep their image.
         tensorboard: also write the history as a TensorBoard log in ``<run>/tensorboard`` (optional extra).
+        ema_decay: keep an exponential moving average of the weights with this decay (null: none); validation,
+            ``best.pt`` and every checkpoint's ``model`` are then the average (:mod:`fcndepth.training.ema`), and
+            the trained weights travel beside it as ``train_model`` for resuming.
 
     Raises:
         ConfigError: naming the field for an out-of-range or unknown value.
@@ -90,6 +94,7 @@ class TrainerSettings:
     max_zoom: float = 1.3
     image_drop_prob: float = 0.0
     tensorboard: bool = False
+    ema_decay: float | None = None
 
     def __post_init__(self) -> None:
         self.lr_milestones = tuple(float(m) for m in self.lr_milestones)
@@ -124,6 +129,7 @@ class TrainerSettings:
             raise ConfigError(f"trainer.grad_clip_norm must be > 0 or null, got {self.grad_clip_norm}")
         if self.checkpoint_every_steps is not None and int(self.checkpoint_every_steps) < 1:
             raise ConfigError(f"trainer.checkpoint_every_steps must be >= 1 or null, got {self.checkpoint_every_steps}")
+        self.ema_decay = check_decay(self.ema_decay)
         if not isinstance(self.overwrite, bool):
             raise ConfigError(f"trainer.overwrite: expected true or false, got {self.overwrite!r}")
 

@@ -31,6 +31,7 @@ from fcndepth.flow.normalize import FlowNormalization
 from fcndepth.inference import FlowBackend, apply_precision, batch_intrinsics, model_input
 from fcndepth.io.atomic import write_json_atomic
 from fcndepth.training.distributed import DistInfo, mean_over_processes
+from fcndepth.training.ema import WeightAverage
 from fcndepth.training.epoch_totals import EpochTotals
 from fcndepth.training.optim import build_optimizer, build_scheduler
 from fcndepth.training.pairs import blank_images, draw_mask, hflip_pairs, recolour_pairs, static_pairs, zoom_pairs
@@ -126,6 +127,7 @@ class Trainer:
             ids = [self.device.index] if self.device.type == "cuda" else None
             self.net = DistributedDataParallel(self.model, device_ids=ids)
         self.optimizer = build_optimizer(self.model.parameters(), settings)
+        self.ema = WeightAverage(self.model, settings.ema_decay) if settings.ema_decay is not None else None
         self.scheduler: torch.optim.lr_scheduler.LambdaLR | None = None
         self.epoch = 0
         self.step = 0
@@ -140,8 +142,11 @@ class Trainer:
 
     # -- checkpoints -------------------------------------------------------------------------------
     def _state(self, rng: dict[str, Any]) -> dict[str, Any]:
+        # "model" holds the weights inference uses (the average, with ema_decay); the trained ones resume training.
+        extra = {} if self.ema is None else {"train_model": self.model.state_dict(), "ema_updates": self.ema.updates}
         return {
-            "model": self.model.state_dict(),
+            "model": self.model.state_dict() if self.ema is None else self.ema.state_dict(),
+            **extra,
             "model_config": self.model_config,
             "meta": self.meta,
             "optimizer": self.optimizer.state_dict(),
@@ -169,7 +174,11 @@ class Trainer:
         state = load_checkpoint(path, map_location=self.device)
         check_resumable(state, path, self.config, self.meta)
         try:
-            self.model.load_state_dict(state["model"])
+            self.model.load_state_dict(state.get("train_model", state["model"]))
+            if self.ema is not None:
+                if "train_model" not in state:
+                    raise KeyError("train_model (the trained weights beside the average)")
+                self.ema.load(state["model"], state["ema_updates"])
             self.optimizer.load_state_dict(state["optimizer"])
             self.scheduler.load_state_dict(state["scheduler"])
         except (RuntimeError, ValueError, KeyError) as exc:
@@ -216,6 +225,8 @@ class Trainer:
             torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.settings.grad_clip_norm)
         self.optimizer.step()
         self.scheduler.step()
+        if self.ema is not None:
+            self.ema.update(self.model)
         return float(loss.detach())
 
     def _pair_recipe(self, batch: dict[str, Any]) -> dict[str, Any]:
@@ -237,17 +248,19 @@ class Trainer:
 
     # -- validation --------------------------------------------------------------------------------
     def validate(self, val_set: Dataset) -> dict[str, float]:
-        """Return ``{"loss": ..., <metrics>...}`` of the current weights on ``val_set`` (rank 0 runs it)."""
+        """Return ``{"loss": ..., <metrics>...}`` of the current weights (their average with ``ema_decay``) on
+        ``val_set`` (rank 0 runs it)."""
         losses: list[tuple[float, int]] = []
 
         def add_loss(batch, pred, image_t, image_prev):
             losses.append((float(self.loss_fn(pred, batch["depth"], batch["valid"])), pred.shape[0]))
 
-        self.model.eval()
+        model = self.model if self.ema is None else self.ema.module
+        model.eval()
         loader = make_loader(val_set, self.settings.batch_size, self.settings.num_workers)
         evaluator = self.evaluator if self.evaluator is not None else _NullEvaluator()
         try:
-            metrics = evaluate_model(self.model, loader, evaluator, self.flow_backend, self.flow_norm, self.device,
+            metrics = evaluate_model(model, loader, evaluator, self.flow_backend, self.flow_norm, self.device,
                                      precision=self.precision, on_batch=add_loss, desc="validate",
                                      progress=self.settings.progress)
         finally:

@@ -186,6 +186,16 @@ class TestItems:
         assert isinstance(src, KittiObjectSource) and src.gt_resolution == "full" and src.max_depth_m == 80.0
         assert src.prepare() == shared_path("kitti_object") and src.dataset("test").stems == ["000003"]
 
+    @pytest.mark.parametrize(("overrides", "crop", "cap"), [
+        ([], "garg", 80.0),  # the KITTI protocol comes with the data
+        (["metrics=default"], "none", 200.0),  # the command line still picks another
+        (["+experiment=paper_kitti_real", "+experiment/paper_nets=image_40m", "hydra.mode=RUN"], "bottom_half", 40.0),
+    ])
+    def test_yaml_brings_the_kitti_protocol(self, compose_cfg, overrides, crop, cap):
+        cfg = compose_cfg(["data=kitti_object", *overrides])
+        assert (cfg.metrics.crop, cfg.metrics.max_depth_m, cfg.metrics.median_scaling) == (crop, cap, False)
+        assert compose_cfg([]).metrics.crop == "none"  # the virtual city keeps its own
+
 
 # One hand-written line of each class, with the values the parser must return (bbox, h w l, x y z, rotation_y).
 LABEL_LINES = {

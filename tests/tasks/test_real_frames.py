@@ -80,6 +80,23 @@ def test_flat_road_row_agrees_with_numpy(real_cfg, tmp_path):
     assert out.figure is not None and out.figure.is_file()
 
 
+def test_frames_of_different_sizes_are_scored_one_at_a_time(real_cfg, tmp_path):
+    # The shared frames are 1224x370 and 1242x375, whose full-resolution truth cannot be stacked: a batch size
+    # above 1 must give the same table as frame by frame instead of failing in collate.
+    with open_dict(real_cfg):
+        real_cfg.real.references = []
+    meta = {"model_name": "flat", "flow_input": FlowNormalization().to_dict(), "min_depth_m": 0.001}
+    scores = {}
+    for batch in (1, 4):
+        with open_dict(real_cfg):
+            real_cfg.real.batch_size = batch
+        out = evaluate_real_frames(real_cfg, GroundPlane(max_depth_m=80.0).eval(), meta, None, "cpu", "fp32",
+                                   tmp_path / str(batch), progress=False)
+        scores[batch] = out.results["flat"]
+    assert scores[4] == pytest.approx(scores[1], nan_ok=True)
+    assert scores[4]["delta1"] == pytest.approx(numpy_flat_road_delta1(), abs=0.01)
+
+
 def test_obstacles_of_the_flat_road_agree_with_numpy(real_cfg, tmp_path):
     from tests.test_obstacle_truth import reference
 
