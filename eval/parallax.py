@@ -22,6 +22,7 @@ from collections.abc import Iterable
 import numpy as np
 import torch
 
+from eval.formulas import error_sums, metrics_from_sums
 from fcndepth.errors import ShapeError
 from fcndepth.models.camera import street_depth
 
@@ -69,12 +70,16 @@ def parallax_depth(flow: np.ndarray, K: np.ndarray, forward_m: float, min_depth_
     return np.where(usable, np.clip(z, min_depth_m, max_depth_m), max_depth_m), usable
 
 
-def delta1(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray) -> float:
-    """Return the share of ``mask`` pixels with max(pred / gt, gt / pred) < 1.25 (NaN if the mask is empty)."""
-    if not mask.any():
-        return float("nan")
-    ratio = np.maximum(pred[mask] / gt[mask], gt[mask] / pred[mask])
-    return float((ratio < 1.25).mean())
+def delta1(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray, max_depth_m: float = 80.0) -> float:
+    """Return δ<1.25 of ``pred`` over the ``mask`` pixels of ``gt`` (H × W), the project's metric
+    (:func:`eval.formulas.error_sums`: ground truth in (1e-3, ``max_depth_m``), no crop, no scaling; NaN for an
+    empty mask)."""
+    def t(a: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(np.ascontiguousarray(a))[None, None]
+
+    sums = error_sums(t(np.asarray(pred, np.float64)), t(np.asarray(gt, np.float64)), t(np.asarray(mask, bool)),
+                      1e-3, max_depth_m)
+    return float(metrics_from_sums(sums)["delta1"][0])
 
 
 def score_items(items: Iterable[dict], flows: dict[str, object], max_depth_m: float = 80.0) -> dict[str, float]:
@@ -94,7 +99,7 @@ def score_items(items: Iterable[dict], flows: dict[str, object], max_depth_m: fl
         # The flat road of the ground_plane baseline (1.65 m below a level camera, max_depth_m from the horizon up).
         road = street_depth(item["K"][None].float(), 1, *gt.shape, 1.65, max_depth_m, 0.0,
                             torch.device("cpu"))[0, 0].double().numpy()
-        sums["flat road"].append(delta1(road, gt, mask))
+        sums["flat road"].append(delta1(road, gt, mask, max_depth_m))
         forward = float(np.linalg.norm(item["T_prev_from_t"].numpy()[:3, 3]))
         if forward < 0.05:
             continue
@@ -104,8 +109,8 @@ def score_items(items: Iterable[dict], flows: dict[str, object], max_depth_m: fl
             else:
                 flow = backend(item["image_t"][None], item["image_prev"][None])[0].numpy()
             depth, usable = parallax_depth(flow, K, forward, max_depth_m=max_depth_m)
-            sums.setdefault(f"{name} + road", []).append(delta1(np.where(usable, depth, road), gt, mask))
-            sums.setdefault(f"{name} usable", []).append(delta1(depth, gt, mask & usable))
+            sums.setdefault(f"{name} + road", []).append(delta1(np.where(usable, depth, road), gt, mask, max_depth_m))
+            sums.setdefault(f"{name} usable", []).append(delta1(depth, gt, mask & usable, max_depth_m))
             share = float((mask & usable).sum() / max(mask.sum(), 1))
             sums.setdefault(f"{name}: share of pixels usable", []).append(share)
     return {k: float(np.nanmean(v)) for k, v in sums.items() if v}
