@@ -66,8 +66,10 @@ UNHASHED_DATA_KEYS = ("root", "cache_dir", "data_dir", "workers", "num_workers",
 # left out of the hash, so a run started before the option existed still resumes with the newer yaml.
 # A dotted key names an option inside a nested section (``data.world.closed_street_fraction``).
 NEUTRAL_KEYS = {
-    "model": {"road_anchor": False, "norm": "none", "style_aug": "none", "style_aug_p": 0.5},
-    "trainer": {"zoom_prob": 0.0, "max_zoom": 1.3, "image_drop_prob": 0.0, "ema_decay": None},
+    "model": {"road_anchor": False, "norm": "none", "style_aug": "none", "style_aug_p": 0.5,
+              "vertical_world": False},
+    "trainer": {"zoom_prob": 0.0, "max_zoom": 1.3, "image_drop_prob": 0.0, "ema_decay": None,
+                "ground_weight": 1.0},
     "data": {"world.closed_street_fraction": 0.0, "world.approach_fraction": 0.0},
 }
 

@@ -21,3 +21,7 @@ norm: none
 # (docs/models.md).
 style_aug: none
 style_aug_p: 0.5
+# Depth through the vertical world instead of the flat-road residual: the network says which pixels are ground
+# (or sky), every other pixel stands upright on the first ground pixel below it (fcndepth/models/vertical.py;
+# needs ground_prior: false; car cameras, like road_anchor).
+vertical_world: false

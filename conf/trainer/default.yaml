@@ -53,3 +53,6 @@ image_drop_prob: 0.0
 # Keep an exponential moving average of the weights with this decay (e.g. 0.99: about the last 100 steps) and give
 # it to validation, best.pt and inference (fcndepth.training.ema; docs/training.md). null: the last step's weights.
 ema_decay: null
+# Weight of the ground mask's cross-entropy against the rendered classes, for networks with model.vertical_world
+# (fcndepth.models.vertical; docs/models.md); the other networks have no ground mask and ignore it.
+ground_weight: 1.0

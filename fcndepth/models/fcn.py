@@ -21,6 +21,7 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
+from fcndepth.errors import ConfigError
 from fcndepth.models.camera import CameraCues, check_intrinsics
 from fcndepth.models.inputs import input_channels
 from fcndepth.models.layers import (
@@ -33,6 +34,7 @@ from fcndepth.models.layers import (
     positive_ints,
     upconv,
 )
+from fcndepth.models.vertical import INITIAL_GROUND_LOGIT, VerticalWorld
 
 
 class DepthFCN(Encoder):
@@ -72,6 +74,11 @@ class DepthFCN(Encoder):
             that depth cannot hang on the rendered images' own contrast and colour; no weights, and evaluation
             is untouched.
         style_aug_p: the probability that each of those stages perturbs a training batch.
+        vertical_world: predict depth through the vertical world (:mod:`fcndepth.models.vertical`): the last
+            layer gives a residual score and the logit of "this pixel takes the flat road's depth (or far, above
+            the horizon)"; every other pixel takes the depth of the first such pixel below it in its column. The
+            trainer supervises the logit with the renderer's classes. Replaces ``ground_prior``; reads ``K``; for
+            car cameras, like ``road_anchor``.
 
     The camera options live in ``self.cues`` (:class:`~fcndepth.models.camera.CameraCues`, shared with
     :class:`~fcndepth.models.fast.FastDepthFCN`).
@@ -109,7 +116,10 @@ class DepthFCN(Encoder):
         norm: str = "none",
         style_aug: str = "none",
         style_aug_p: float = 0.5,
+        vertical_world: bool = False,
     ) -> None:
+        if vertical_world and ground_prior:
+            raise ConfigError("model.vertical_world replaces model.ground_prior: set ground_prior: false")
         in_channels = input_channels(str(inputs))
         min_depth_m, max_depth_m = check_depth_range(min_depth_m, max_depth_m, "model")
         cues = CameraCues(min_depth_m, max_depth_m, camera_channels, camera_height_m, ground_prior,
@@ -132,12 +142,19 @@ class DepthFCN(Encoder):
                                  nn.ReLU(inplace=True))
         self.up2 = nn.Sequential(upconv(d1 + extra3, d2, 2), *norm_layer(self.norm, d2, False),
                                  nn.ReLU(inplace=True))
-        self.up3 = upconv(d2 + extra2, 1, 4)
+        self.vertical_world = bool(vertical_world)
+        self.up3 = upconv(d2 + extra2, 2 if self.vertical_world else 1, 4)
+        self.vertical = VerticalWorld(self.min_depth_m, self.max_depth_m, camera_height_m, ground_prior_far_m)
         self.head = LogDepthHead(self.min_depth_m, self.max_depth_m)
         # Zero bias and small weights in the last layer: the untrained net predicts about the geometric
-        # mean of the range everywhere instead of saturating the sigmoid at one end.
+        # mean of the range everywhere instead of saturating the sigmoid at one end (the flat road with a
+        # prior, nearly the flat road in the vertical world, whose ground logit starts high).
         nn.init.zeros_(self.up3.bias)
         nn.init.normal_(self.up3.weight, std=1e-3)
+        if self.vertical_world:
+            with torch.no_grad():
+                self.up3.bias[1] = INITIAL_GROUND_LOGIT
+        self.reads_K = self.cues.reads_K or self.vertical_world
 
     def forward(self, x: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:
         """Return (B, 1, H, W) depth in metres for the input ``x`` and intrinsics ``K`` (B, 3, 3).
@@ -158,18 +175,21 @@ class DepthFCN(Encoder):
         u2 = self.up2(u1)
         if self.skip:
             u2 = torch.cat([u2, f2], dim=1)
-        return self.cues.anchor(self.head(self.cues.prior(self.up3(u2), K)), K)
+        score = self.up3(u2)
+        if self.vertical_world:
+            score = self.vertical(score, K)
+        return self.cues.anchor(self.head(self.cues.prior(score, K)), K)
 
     def _check(self, x: torch.Tensor, K: torch.Tensor | None) -> None:
         if checks_enabled():
             check_model_input(x, self.in_channels, self.downsample, type(self).__name__)
-            if self.cues.reads_K:
+            if self.reads_K:
                 check_intrinsics(K, x.shape[0])
 
     def extra_repr(self) -> str:
         """Return the settings shown by ``print(model)``."""
         return (
             f"inputs={self.inputs!r}, widths={self.widths}, decoder_widths={self.decoder_widths}, skip={self.skip}, "
-            f"norm={self.norm!r}, style_aug={self.style.mode!r}, "
+            f"norm={self.norm!r}, style_aug={self.style.mode!r}, vertical_world={self.vertical_world}, "
             f"depth_range_m=({self.min_depth_m}, {self.max_depth_m})"
         )

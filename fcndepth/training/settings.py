@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -60,6 +61,9 @@ class TrainerSettings:
         ema_decay: keep an exponential moving average of the weights with this decay (null: none); validation,
             ``best.pt`` and every checkpoint's ``model`` are then the average (:mod:`fcndepth.training.ema`), and
             the trained weights travel beside it as ``train_model`` for resuming.
+        ground_weight: weight of the ground mask's binary cross-entropy against the renderer's classes, for a
+            network with a vertical world (``model.vertical_world``; :func:`fcndepth.models.vertical.ground_loss`);
+            other networks have no ground mask and ignore it.
 
     Raises:
         ConfigError: naming the field for an out-of-range or unknown value.
@@ -95,6 +99,7 @@ class TrainerSettings:
     image_drop_prob: float = 0.0
     tensorboard: bool = False
     ema_decay: float | None = None
+    ground_weight: float = 1.0
 
     def __post_init__(self) -> None:
         self.lr_milestones = tuple(float(m) for m in self.lr_milestones)
@@ -130,6 +135,8 @@ class TrainerSettings:
         if self.checkpoint_every_steps is not None and int(self.checkpoint_every_steps) < 1:
             raise ConfigError(f"trainer.checkpoint_every_steps must be >= 1 or null, got {self.checkpoint_every_steps}")
         self.ema_decay = check_decay(self.ema_decay)
+        if not (float(self.ground_weight) >= 0 and math.isfinite(float(self.ground_weight))):
+            raise ConfigError(f"trainer.ground_weight must be a finite weight >= 0, got {self.ground_weight}")
         if not isinstance(self.overwrite, bool):
             raise ConfigError(f"trainer.overwrite: expected true or false, got {self.overwrite!r}")
 

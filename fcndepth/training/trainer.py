@@ -30,6 +30,7 @@ from fcndepth.evaluation import check_data_for_inputs, evaluate_model, make_load
 from fcndepth.flow.normalize import FlowNormalization
 from fcndepth.inference import FlowBackend, apply_precision, batch_intrinsics, model_input
 from fcndepth.io.atomic import write_json_atomic
+from fcndepth.models.vertical import ground_loss, pop_ground_logit
 from fcndepth.training.distributed import DistInfo, mean_over_processes
 from fcndepth.training.ema import WeightAverage
 from fcndepth.training.epoch_totals import EpochTotals
@@ -213,7 +214,7 @@ class Trainer:
             x = x.contiguous(memory_format=torch.channels_last)
         with autocast(self.device, self.precision):
             pred = self.net(x, K=batch_intrinsics(batch, self.device))
-        loss = self.loss_fn(pred.float(), batch["depth"], batch["valid"])
+        loss = self.loss_fn(pred.float(), batch["depth"], batch["valid"]) + self._ground_term(batch)
         if not torch.isfinite(loss):
             raise ConfigError(
                 f"training loss became {float(loss.detach())} at step {self.step}: lower trainer.lr "
@@ -228,6 +229,17 @@ class Trainer:
         if self.ema is not None:
             self.ema.update(self.model)
         return float(loss.detach())
+
+    def _ground_term(self, batch: Mapping[str, Any]) -> torch.Tensor | float:
+        """Return ``ground_weight`` times the ground mask's loss of the last forward pass (0 without a mask)."""
+        logit = pop_ground_logit(self.model)
+        if logit is None or self.settings.ground_weight == 0:
+            return 0.0
+        if "class_id" not in batch:
+            raise DataError("the model has a vertical world (model.vertical_world) whose ground mask is trained on "
+                            "per-pixel classes (class_id), which the training data lacks; train on the virtual city, "
+                            "or set trainer.ground_weight=0")
+        return self.settings.ground_weight * ground_loss(logit, batch["class_id"])
 
     def _pair_recipe(self, batch: dict[str, Any]) -> dict[str, Any]:
         """Return ``batch`` with the settings' mirrored, motionless, recoloured and zoomed pairs (no draws at p = 0)."""

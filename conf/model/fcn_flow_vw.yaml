@@ -1,0 +1,23 @@
+# The paper's image + flow network over the vertical world (docs/models.md): the camera channels of
+# fcn_flow_prior, and a last layer that says which pixels are ground or sky; every other pixel stands upright on
+# the first ground pixel below it in its column, at the flat road's depth there (fcndepth/models/vertical.py),
+# plus a residual. The trainer supervises the ground mask with the rendered classes (trainer.ground_weight).
+# For car cameras 1.65 m above a level road: train it on car sequences (data.drone_fraction=0).
+_target_: fcndepth.models.fcn.DepthFCN
+inputs: image+flow
+widths: [64, 128, 256, 256, 512]
+decoder_widths: [256, 128]
+skip: false
+min_depth_m: 0.5
+max_depth_m: 200.0
+camera_channels: true
+camera_height_m: 1.65
+ground_prior: false
+# The depth of ground-or-sky pixels at and above the horizon (the KITTI protocol's cap).
+ground_prior_far_m: 80.0
+street_half_width_m: 0.0
+road_anchor: false
+norm: none
+style_aug: none
+style_aug_p: 0.5
+vertical_world: true

@@ -1,0 +1,137 @@
+"""The vertical world: depth from a ground mask, the flat road and the camera height (``model.vertical_world``).
+
+A street seen from a car is, to a good approximation, a flat road with upright things standing on it: façades,
+walls, parked cars, poles, trunks, people. On such a scene depth needs no appearance beyond *which pixels are
+ground*: a ground pixel lies on the flat road of K and the camera height, ``z = camera_height_m / ray_y``, and a
+pixel of an upright surface has the depth of the point where that surface meets the road, the first ground pixel
+below it in its column (the stixel world of Badino et al., 2009; van Dijk and de Croon, ICCV 2019, found that
+trained depth networks read the same cue, the image row of an object's ground contact). Sky and ground both
+"take the prior", the road's depth or ``far_m`` at and above the horizon.
+
+With ``p`` the probability that a pixel takes the prior and ``a = ln(road depth)``, the log depth ``L`` of each
+column follows, from the bottom row up,
+
+    L[H-1] = a[H-1],        L[y] = p[y] a[y] + (1 - p[y]) L[y+1]
+
+a first-order linear recurrence, differentiable in ``p``. :func:`vertical_world_log_depth` solves it in
+ceil(log2 H) vectorised steps (a parallel prefix scan over the affine maps ``x -> p a + (1 - p) x``), not a
+Python loop over rows.
+
+With the LiDAR of the 8 shared KITTI frames deciding which pixels are ground (points less than 0.3 m above the
+flat road; nearest LiDAR point for the others), this depth scores δ<1.25 0.83, abs_rel 0.14 and si_log 0.04,
+against the flat road's 0.60, 0.95 and 0.34 (docs/models.md): the representation holds what the network lacks, if
+the network learns where the ground is. :class:`VerticalWorld` is the head that does so: the network's last layer
+gives two scores per pixel, a residual over the vertical world's depth (as the flat-road prior's, zero at
+initialisation) and the logit of ``p``, which the trainer also supervises with the renderer's classes
+(:func:`ground_target`: ground, road, sidewalk and sky take the prior; ``trainer.ground_weight``).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from fcndepth.models.camera import _log_share, street_depth
+from fcndepth.virtual_city import classes as C
+
+# Classes whose pixels take the prior: the road's depth below the horizon, far above it.
+PRIOR_CLASSES = (C.GROUND, C.ROAD, C.SIDEWALK, C.SKY)
+# The ground logit's initial bias: p = sigmoid(3) = 0.95 everywhere, so the untrained head is near the flat road.
+INITIAL_GROUND_LOGIT = 3.0
+
+
+def vertical_world_log_depth(p: torch.Tensor, log_road: torch.Tensor) -> torch.Tensor:
+    """Return the (B, 1, H, W) log depth of the vertical world for prior weights ``p`` and road log depth ``log_road``.
+
+    Solves ``L[H-1] = a[H-1]``, ``L[y] = p[y] a[y] + (1 - p[y]) L[y+1]`` in every column (``a = log_road``) by a
+    doubling scan: after the step with shift ``s`` each row holds the composition of the maps of rows
+    ``y … y+2s-1``. TorchScript-compatible; the dtype is ``p``'s.
+
+    Example:
+        >>> a = torch.log(torch.tensor([30.0, 20.0, 10.0, 5.0])).view(1, 1, 4, 1)
+        >>> p = torch.tensor([0.0, 0.0, 1.0, 1.0]).view(1, 1, 4, 1)  # a wall standing on the road at 10 m
+        >>> [round(float(z), 3) for z in vertical_world_log_depth(p, a).exp().flatten()]
+        [10.0, 10.0, 10.0, 5.0]
+    """
+    height = p.shape[2]
+    b = p * log_road
+    c = 1.0 - p
+    # The bottom row is its own boundary: it takes the road whatever p says there.
+    b = torch.cat([b[:, :, :-1], log_road[:, :, -1:]], dim=2)
+    c = torch.cat([c[:, :, :-1], torch.zeros_like(c[:, :, -1:])], dim=2)
+    shift = 1
+    while shift < height:
+        b_next = torch.cat([b[:, :, shift:], torch.zeros_like(b[:, :, :shift])], dim=2)
+        c_next = torch.cat([c[:, :, shift:], torch.zeros_like(c[:, :, :shift])], dim=2)
+        b = b + c * b_next
+        c = c * c_next
+        shift *= 2
+    return b
+
+
+def ground_target(class_id: torch.Tensor) -> torch.Tensor:
+    """Return the float (B, 1, H, W) target of the ground logit: 1 where ``class_id`` takes the prior, else 0."""
+    target = torch.zeros(class_id.shape, dtype=torch.float32, device=class_id.device)
+    for k in PRIOR_CLASSES:
+        target = torch.where(class_id == k, torch.ones_like(target), target)
+    return target
+
+
+class VerticalWorld(nn.Module):
+    """Turn the network's two last scores into the head's depth score over the vertical world.
+
+    Channel 0 is a residual score, channel 1 the logit of ``p`` (the pixel takes the prior). The depth of
+    :func:`vertical_world_log_depth` over the flat road of K and ``camera_height_m`` (``far_m`` at and above the
+    horizon) is turned into the score :class:`~fcndepth.models.layers.LogDepthHead` maps to it, and the residual is
+    added, as with the flat-road prior. In training mode (eager) the ground logit of the last call is kept in
+    ``last_ground_logit`` for :func:`pop_ground_logit`. No parameters or buffers; compiles with TorchScript.
+
+    Args:
+        min_depth_m, max_depth_m: the head's depth range.
+        camera_height_m: the height of the road below the camera.
+        far_m: the prior's depth at and above the horizon.
+    """
+
+    def __init__(self, min_depth_m: float, max_depth_m: float, camera_height_m: float, far_m: float) -> None:
+        super().__init__()
+        self.min_depth_m, self.max_depth_m = float(min_depth_m), float(max_depth_m)
+        self.camera_height_m, self.far_m = float(camera_height_m), float(far_m)
+        self.last_ground_logit: torch.Tensor | None = None
+
+    def log_depth(self, ground_logit: torch.Tensor, K: torch.Tensor | None) -> torch.Tensor:
+        """Return the (B, 1, H, W) float32 log depth of the vertical world for the ground logits."""
+        b, _, h, w = ground_logit.shape
+        road = street_depth(K, b, h, w, self.camera_height_m, self.far_m, 0.0, ground_logit.device)
+        return vertical_world_log_depth(torch.sigmoid(ground_logit.float()), torch.log(road))
+
+    def forward(self, scores: torch.Tensor, K: torch.Tensor | None) -> torch.Tensor:
+        """Return the (B, 1, H, W) float32 head score for ``scores`` (B, 2, H, W)."""
+        residual, ground_logit = scores[:, :1].float(), scores[:, 1:2].float()
+        if self.training and not torch.jit.is_scripting():
+            self.last_ground_logit = ground_logit
+        depth = torch.exp(self.log_depth(ground_logit, K))
+        share = _log_share(depth, self.min_depth_m, self.max_depth_m).clamp(1e-4, 1.0 - 1e-4)
+        return residual + torch.log(share) - torch.log1p(-share)
+
+    def extra_repr(self) -> str:
+        """Return the settings shown by ``print(model)``."""
+        return f"camera_height_m={self.camera_height_m}, far_m={self.far_m}"
+
+
+def pop_ground_logit(model: nn.Module) -> torch.Tensor | None:
+    """Return (and forget) the ground logit of ``model``'s last training call, or None if it has no vertical world."""
+    for module in model.modules():
+        if isinstance(module, VerticalWorld) and module.last_ground_logit is not None:
+            logit, module.last_ground_logit = module.last_ground_logit, None
+            return logit
+    return None
+
+
+def ground_loss(logit: torch.Tensor, class_id: torch.Tensor) -> torch.Tensor:
+    """Return the mean binary cross-entropy of the ground ``logit`` (B, 1, H, W) against ``class_id``'s target."""
+    target = ground_target(class_id)
+    return nn.functional.binary_cross_entropy_with_logits(logit.float(), target)
+
+
+__all__ = ["PRIOR_CLASSES", "VerticalWorld", "ground_loss", "ground_target", "pop_ground_logit",
+           "vertical_world_log_depth"]

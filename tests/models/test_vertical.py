@@ -1,0 +1,171 @@
+"""The vertical world (fcndepth.models.vertical): the recurrence, the ground target, the head, the trainer term."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from fcndepth.errors import ConfigError, DataError, ShapeError
+from fcndepth.flow.normalize import FlowNormalization
+from fcndepth.losses import LogRMSELoss
+from fcndepth.models.camera import street_depth
+from fcndepth.models.fcn import DepthFCN
+from fcndepth.models.vertical import (
+    PRIOR_CLASSES,
+    ground_loss,
+    ground_target,
+    pop_ground_logit,
+    vertical_world_log_depth,
+)
+from fcndepth.training.settings import TrainerSettings
+from fcndepth.training.trainer import Trainer
+from fcndepth.virtual_city import classes as C
+from tests.training_helpers import ZeroFlow, meta
+
+K = torch.tensor([[[40.0, 0.0, 31.5], [0.0, 40.0, 7.5], [0.0, 0.0, 1.0]]])
+
+
+def numpy_recurrence(p: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """The recurrence row by row in float64: L[H-1] = a[H-1], L[y] = p a + (1 - p) L[y+1]."""
+    out = np.empty_like(a)
+    out[..., -1, :] = a[..., -1, :]
+    for y in range(a.shape[-2] - 2, -1, -1):
+        out[..., y, :] = p[..., y, :] * a[..., y, :] + (1 - p[..., y, :]) * out[..., y + 1, :]
+    return out
+
+
+def small_vw(**kw) -> DepthFCN:
+    torch.manual_seed(0)
+    return DepthFCN(inputs="image+flow", widths=(8, 8, 16, 16, 32), decoder_widths=(16, 8), camera_channels=True,
+                    vertical_world=True, **kw)
+
+
+class TestRecurrence:
+    @pytest.mark.parametrize("height", [1, 2, 5, 16, 33])
+    def test_matches_a_row_by_row_float64_loop(self, height):
+        g = np.random.default_rng(height)
+        p = g.uniform(0, 1, (2, 1, height, 3))
+        a = g.normal(2.0, 1.0, (2, 1, height, 3))
+        got = vertical_world_log_depth(torch.from_numpy(p), torch.from_numpy(a)).numpy()
+        np.testing.assert_allclose(got, numpy_recurrence(p, a), rtol=1e-12, atol=1e-12)
+
+    def test_a_wall_takes_the_road_depth_where_it_stands(self):
+        road = street_depth(K, 1, 16, 64, 1.65, 80.0, 0.0, torch.device("cpu"))
+        ground = torch.ones(1, 1, 16, 64)
+        ground[..., 2:12, 10:20] = 0.0  # an upright surface from row 2 down to row 11, on the road at row 12
+        depth = vertical_world_log_depth(ground, torch.log(road)).exp()
+        # Hand computation: the road at row 12 is 1.65 * 40 / (12 - 7.5) = 14.667 m.
+        assert torch.allclose(depth[0, 0, 2:12, 10:20], torch.full((10, 10), 1.65 * 40 / 4.5))
+        assert torch.allclose(depth[..., 12:, :], road[..., 12:, :])
+        assert torch.allclose(depth[..., :, 20:], road[..., :, 20:])
+
+    def test_no_ground_anywhere_is_the_bottom_row_everywhere(self):
+        road = street_depth(K, 1, 16, 64, 1.65, 80.0, 0.0, torch.device("cpu"))
+        depth = vertical_world_log_depth(torch.zeros(1, 1, 16, 64), torch.log(road)).exp()
+        assert torch.allclose(depth, road[..., -1:, :].expand_as(depth))
+
+    def test_gradients_match_finite_differences(self):
+        g = torch.Generator().manual_seed(0)
+        p = torch.rand(1, 1, 7, 2, generator=g, dtype=torch.float64, requires_grad=True)
+        a = torch.randn(1, 1, 7, 2, generator=g, dtype=torch.float64, requires_grad=True)
+        assert torch.autograd.gradcheck(vertical_world_log_depth, (p, a))
+
+
+class TestGroundTarget:
+    def test_each_class(self):
+        ids = torch.arange(C.NUM_CLASSES).view(1, 1, 1, -1)
+        target = ground_target(ids)[0, 0, 0].tolist()
+        expected = [1.0 if k in (C.GROUND, C.ROAD, C.SIDEWALK, C.SKY) else 0.0 for k in range(C.NUM_CLASSES)]
+        assert target == expected
+        assert set(PRIOR_CLASSES) == {C.GROUND, C.ROAD, C.SIDEWALK, C.SKY}
+
+    def test_loss_is_the_binary_cross_entropy(self):
+        logit = torch.tensor([[[[2.0, -1.0, 0.5, -3.0]]]])
+        ids = torch.tensor([[[[C.ROAD, C.CAR, C.SKY, C.POLE]]]])
+        z, t = logit.double().numpy().ravel(), np.array([1.0, 0.0, 1.0, 0.0])
+        expected = np.mean(np.log1p(np.exp(-z)) * t + np.log1p(np.exp(z)) * (1 - t))
+        assert float(ground_loss(logit, ids)) == pytest.approx(expected, rel=1e-6)
+
+
+class TestHead:
+    def test_a_certain_ground_everywhere_predicts_the_flat_road(self):
+        net = small_vw().eval()
+        with torch.no_grad():
+            net.up3.weight.zero_()
+            net.up3.bias.copy_(torch.tensor([0.0, 30.0]))
+            depth = net(torch.rand(1, 5, 16, 64), K)
+        road = street_depth(K, 1, 16, 64, 1.65, 80.0, 0.0, torch.device("cpu"))
+        assert torch.allclose(depth, road, rtol=1e-3)
+
+    def test_the_untrained_network_is_near_the_flat_road_and_keeps_its_logit_only_in_training(self):
+        net = small_vw()
+        x = torch.rand(2, 5, 16, 64)
+        depth = net(x, K.expand(2, 3, 3))
+        road = street_depth(K, 2, 16, 64, 1.65, 80.0, 0.0, torch.device("cpu"))
+        assert float((torch.log(depth.detach()) - torch.log(road)).abs().median()) < 0.1
+        logit = pop_ground_logit(net)
+        assert logit.shape == (2, 1, 16, 64) and float(logit.mean()) == pytest.approx(3.0, abs=0.05)
+        assert pop_ground_logit(net) is None  # popped
+        net.eval()
+        net(x, K.expand(2, 3, 3))
+        assert pop_ground_logit(net) is None
+
+    def test_torchscript_equals_eager(self):
+        net = small_vw().eval()
+        x = torch.rand(1, 5, 16, 64)
+        assert torch.allclose(torch.jit.script(net)(x, K), net(x, K))
+
+    def test_replaces_the_ground_prior(self):
+        with pytest.raises(ConfigError, match="vertical_world replaces model.ground_prior"):
+            small_vw(ground_prior=True)
+
+    def test_checks_the_intrinsics(self):
+        with pytest.raises(ShapeError, match="K"):
+            small_vw()(torch.rand(1, 5, 16, 64), torch.zeros(2, 3, 3))
+
+
+class TestTrainerTerm:
+    def trainer(self, tmp_path, weight):
+        trainer = Trainer(model=small_vw(), loss_fn=LogRMSELoss(0.5, 200.0),
+                       settings=TrainerSettings(epochs=1, batch_size=2, optimizer="adam", lr=1e-3, precision="fp32",
+                                                progress=False, ground_weight=weight),
+                       flow_backend=ZeroFlow(), flow_norm=FlowNormalization(), device=torch.device("cpu"),
+                       out_dir=tmp_path, meta=meta(), model_config={}, seed=0)
+        trainer.scheduler = torch.optim.lr_scheduler.LambdaLR(trainer.optimizer, lambda step: 1.0)  # fit's job
+        return trainer
+
+    def batch(self, with_classes=True):
+        g = torch.Generator().manual_seed(1)
+        b = {"image_t": torch.rand(2, 3, 16, 64, generator=g), "depth": torch.rand(2, 1, 16, 64, generator=g) * 30 + 2,
+             "valid": torch.ones(2, 1, 16, 64, dtype=torch.bool), "K": K.expand(2, 3, 3).clone()}
+        b["image_prev"] = b["image_t"].clone()
+        if with_classes:
+            ids = torch.full((2, 1, 16, 64), C.ROAD)
+            ids[..., :8, :] = C.BUILDING
+            b["class_id"] = ids
+        return b
+
+    def test_the_step_loss_is_depth_loss_plus_weighted_cross_entropy(self, tmp_path):
+        trainer = self.trainer(tmp_path, 2.5)
+        batch = self.batch()
+        before = copy.deepcopy(trainer.model)
+        got = trainer._train_step(batch)
+        x = torch.cat([batch["image_t"], torch.zeros(2, 2, 16, 64)], dim=1)
+        depth = before(x, batch["K"])
+        z = pop_ground_logit(before).detach().double().numpy().ravel()
+        t = (batch["class_id"] != C.BUILDING).double().numpy().ravel()
+        bce = np.mean(np.log1p(np.exp(-z)) * t + np.log1p(np.exp(z)) * (1 - t))
+        expected = float(LogRMSELoss(0.5, 200.0)(depth, batch["depth"], batch["valid"])) + 2.5 * bce
+        assert got == pytest.approx(expected, rel=1e-5)
+
+    def test_without_classes_it_says_what_to_do(self, tmp_path):
+        with pytest.raises(DataError, match="ground_weight=0"):
+            self.trainer(tmp_path, 1.0)._train_step(self.batch(with_classes=False))
+        assert self.trainer(tmp_path / "off", 0.0)._train_step(self.batch(with_classes=False)) > 0
+
+    def test_a_bad_weight_names_the_option(self):
+        with pytest.raises(ConfigError, match="trainer.ground_weight"):
+            TrainerSettings(ground_weight=-1.0)
