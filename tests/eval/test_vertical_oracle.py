@@ -1,0 +1,79 @@
+"""``eval.vertical_oracle``: a LiDAR ground mask and the vertical world rebuild a hand-made street exactly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from eval.vertical_oracle import frame_metrics, lidar_ground_mask, score_frames, vertical_world_depth
+from fcndepth.errors import ShapeError
+
+H, W = 40, 60
+K = np.array([[50.0, 0.0, 29.5], [0.0, 50.0, 12.0], [0.0, 0.0, 1.0]])
+CAM_H = 1.65
+
+
+def street() -> tuple[np.ndarray, np.ndarray]:
+    """A flat road 1.65 m below the camera with a wall standing on it at 6 m over columns 20-29; (depth, is_ground)."""
+    rows = np.arange(H, dtype=np.float64)[:, None].repeat(W, 1)
+    with np.errstate(divide="ignore"):
+        road = np.where(rows > K[1, 2], CAM_H * K[1, 1] / (rows - K[1, 2]), np.inf)
+    depth = road.copy()
+    wall = np.zeros((H, W), bool)
+    wall[:, 20:30] = road[:, 20:30] >= 6.0  # the wall hides the road beyond 6 m, and stands to the top row
+    depth[wall] = 6.0
+    ground = np.isfinite(depth) & ~wall
+    return np.where(np.isfinite(depth), depth, 0.0), ground
+
+
+def test_a_dense_scan_gives_the_true_mask_and_the_true_depth():
+    depth, ground = street()
+    valid = depth > 0
+    # Every pixel's height above the road, by hand: 1.65 m minus the point's downward coordinate.
+    height = CAM_H - depth * (np.arange(H)[:, None] - K[1, 2]) / K[1, 1]
+    assert np.array_equal(lidar_ground_mask(depth, valid, K, CAM_H, 0.3)[valid], (height < 0.3)[valid])
+    # The wall's lowest row stands 0.05 m above the road: below 0.02 m only the road is ground.
+    mask = lidar_ground_mask(depth, valid, K, CAM_H, 0.02)
+    assert np.array_equal(mask[valid], ground[valid])
+    pred = vertical_world_depth(mask, K, CAM_H, far_m=80.0)
+    # The wall's pixels take the road of the first ground row below them, row 26: 1.65 * 50 / (26 - 12), not
+    # quite the 6 m of the wall (the image's rows are the resolution); the road pixels are the road.
+    np.testing.assert_allclose(pred[:26, 20:30], CAM_H * 50 / 14, rtol=1e-6)
+    near = valid & ground & (depth < 80.0)  # the road beyond 80 m is capped there
+    np.testing.assert_allclose(pred[near], depth[near], rtol=1e-5)
+    assert pred[39, 5] == pytest.approx(CAM_H * 50 / 27, rel=1e-6)
+    m = frame_metrics(pred, depth, valid, crop="none")
+    assert m["delta1"] == 1.0 and m["abs_rel"] < 0.02
+
+
+def test_a_sparse_scan_labels_the_gaps_from_the_nearest_point_and_leaves_the_rows_above_it():
+    depth, _ = street()
+    valid = (depth > 0) & (np.arange(H)[:, None] % 3 == 0) & (np.arange(H)[:, None] >= 15)
+    mask = lidar_ground_mask(depth, valid, K, CAM_H, 0.3)
+    assert not mask[:15].any()
+    # Wall rows 21 and below stand less than 0.3 m above the road from row 24 (6 m x 12 / 50 = 1.44 m down); rows
+    # 22 and 23 take the nearer of the scan rows 21 and 24.
+    assert mask[16:, :15].all() and not mask[15:23, 22:28].any() and mask[23:, 22:28].all()
+
+
+def test_the_height_threshold():
+    # A point 0.25 m above the road on row 20: y_down = z (20 - 12) / 50 = 1.4 m at z = 8.75 m.
+    depth = np.zeros((H, W))
+    valid = np.zeros((H, W), bool)
+    depth[20, 10], valid[20, 10] = 8.75, True
+    assert lidar_ground_mask(depth, valid, K, CAM_H, 0.3)[20, 10]
+    assert not lidar_ground_mask(depth, valid, K, CAM_H, 0.2)[20, 10]
+
+
+def test_score_frames_puts_the_oracle_above_the_flat_road_on_the_street():
+    depth, _ = street()
+    result = score_frames([(depth, depth > 0, K)], thresholds=(0.3,), camera_height_m=CAM_H)
+    assert result["vertical world, LiDAR ground < 0.3 m"]["delta1"] == pytest.approx(1.0)
+    assert result["flat road"]["delta1"] < 0.95
+
+
+def test_bad_input_names_the_shapes():
+    with pytest.raises(ShapeError, match="lidar_ground_mask"):
+        lidar_ground_mask(np.zeros((4, 5)), np.zeros((4, 6), bool), K)
+    with pytest.raises(ShapeError, match="no valid pixel"):
+        lidar_ground_mask(np.zeros((4, 5)), np.zeros((4, 5), bool), K)
