@@ -38,6 +38,9 @@ from fcndepth.virtual_city import classes as C
 PRIOR_CLASSES = (C.GROUND, C.ROAD, C.SIDEWALK, C.SKY)
 # The ground logit's initial bias: p = sigmoid(3) = 0.95 everywhere, so the untrained head is near the flat road.
 INITIAL_GROUND_LOGIT = 3.0
+# A traced graph (ONNX export) unrolls the scan for the example's height; it covers this many rows whatever that
+# height, so that an export with dynamic H stays exact on frames up to 4,096 rows high.
+TRACED_MAX_ROWS = 4096
 
 
 def vertical_world_log_depth(p: torch.Tensor, log_road: torch.Tensor) -> torch.Tensor:
@@ -45,7 +48,8 @@ def vertical_world_log_depth(p: torch.Tensor, log_road: torch.Tensor) -> torch.T
 
     Solves ``L[H-1] = a[H-1]``, ``L[y] = p[y] a[y] + (1 - p[y]) L[y+1]`` in every column (``a = log_road``) by a
     doubling scan: after the step with shift ``s`` each row holds the composition of the maps of rows
-    ``y … y+2s-1``. TorchScript-compatible; the dtype is ``p``'s.
+    ``y … y+2s-1``. TorchScript-compatible; the dtype is ``p``'s. Under tracing (ONNX export) the scan covers
+    :data:`TRACED_MAX_ROWS` rows, not the example's height, so that the unrolled graph holds for taller frames.
 
     Example:
         >>> a = torch.log(torch.tensor([30.0, 20.0, 10.0, 5.0])).view(1, 1, 4, 1)
@@ -54,13 +58,17 @@ def vertical_world_log_depth(p: torch.Tensor, log_road: torch.Tensor) -> torch.T
         [10.0, 10.0, 10.0, 5.0]
     """
     height = p.shape[2]
+    cover = height
+    if not torch.jit.is_scripting():
+        if torch.jit.is_tracing() or torch.onnx.is_in_onnx_export():
+            cover = TRACED_MAX_ROWS
     b = p * log_road
     c = 1.0 - p
     # The bottom row is its own boundary: it takes the road whatever p says there.
     b = torch.cat([b[:, :, :-1], log_road[:, :, -1:]], dim=2)
     c = torch.cat([c[:, :, :-1], torch.zeros_like(c[:, :, -1:])], dim=2)
     shift = 1
-    while shift < height:
+    while shift < cover:
         b_next = torch.cat([b[:, :, shift:], torch.zeros_like(b[:, :, :shift])], dim=2)
         c_next = torch.cat([c[:, :, shift:], torch.zeros_like(c[:, :, :shift])], dim=2)
         b = b + c * b_next

@@ -67,6 +67,14 @@ class TestRecurrence:
         depth = vertical_world_log_depth(torch.zeros(1, 1, 16, 64), torch.log(road)).exp()
         assert torch.allclose(depth, road[..., -1:, :].expand_as(depth))
 
+    def test_a_traced_scan_holds_for_taller_frames(self):
+        # An ONNX export traces the scan at the example's height; a column upright over 299 rows must still reach
+        # its ground row at the bottom.
+        traced = torch.jit.trace(vertical_world_log_depth, (torch.rand(1, 1, 16, 4), torch.randn(1, 1, 16, 4)))
+        p = torch.zeros(1, 1, 300, 4)
+        a = torch.randn(1, 1, 300, 4)
+        assert torch.equal(traced(p, a), a[:, :, -1:].expand_as(a))
+
     def test_gradients_match_finite_differences(self):
         g = torch.Generator().manual_seed(0)
         p = torch.rand(1, 1, 7, 2, generator=g, dtype=torch.float64, requires_grad=True)
