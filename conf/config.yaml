@@ -6,7 +6,7 @@ defaults:
   # metrics before data: a data option may bring its own protocol (data=kitti_object overrides it with kitti_garg).
   - metrics: default
   - data: virtual_city
-  - model: fcn_flow_prior
+  - model: fcn_flow_vw
   - flow: dis
   - loss: log_rmse
   - trainer: default

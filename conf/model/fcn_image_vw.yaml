@@ -21,3 +21,5 @@ norm: none
 style_aug: none
 style_aug_p: 0.5
 vertical_world: true
+# Add the last layer's residual score to the vertical world's depth; false: the ground mask and the geometry alone.
+vertical_residual: true

@@ -79,6 +79,8 @@ class DepthFCN(Encoder):
             the horizon)"; every other pixel takes the depth of the first such pixel below it in its column. The
             trainer supervises the logit with the renderer's classes. Replaces ``ground_prior``; reads ``K``; for
             car cameras, like ``road_anchor``.
+        vertical_residual: with ``vertical_world``, add the residual score to the vertical world's; False leaves
+            depth to the ground mask and the geometry alone.
 
     The camera options live in ``self.cues`` (:class:`~fcndepth.models.camera.CameraCues`, shared with
     :class:`~fcndepth.models.fast.FastDepthFCN`).
@@ -117,6 +119,7 @@ class DepthFCN(Encoder):
         style_aug: str = "none",
         style_aug_p: float = 0.5,
         vertical_world: bool = False,
+        vertical_residual: bool = True,
     ) -> None:
         if vertical_world and ground_prior:
             raise ConfigError("model.vertical_world replaces model.ground_prior: set ground_prior: false")
@@ -144,7 +147,8 @@ class DepthFCN(Encoder):
                                  nn.ReLU(inplace=True))
         self.vertical_world = bool(vertical_world)
         self.up3 = upconv(d2 + extra2, 2 if self.vertical_world else 1, 4)
-        self.vertical = VerticalWorld(self.min_depth_m, self.max_depth_m, camera_height_m, ground_prior_far_m)
+        self.vertical = VerticalWorld(self.min_depth_m, self.max_depth_m, camera_height_m, ground_prior_far_m,
+                                      residual=vertical_residual)
         self.head = LogDepthHead(self.min_depth_m, self.max_depth_m)
         # Zero bias and small weights in the last layer: the untrained net predicts about the geometric
         # mean of the range everywhere instead of saturating the sigmoid at one end (the flat road with a

@@ -59,7 +59,8 @@ def vertical_world_log_depth(p: torch.Tensor, log_road: torch.Tensor) -> torch.T
     """
     height = p.shape[2]
     cover = height
-    if not torch.jit.is_scripting():
+    # Nested: TorchScript skips the body of `if not torch.jit.is_scripting()`, not the right side of an `and`.
+    if not torch.jit.is_scripting():  # noqa: SIM102
         if torch.jit.is_tracing() or torch.onnx.is_in_onnx_export():
             cover = TRACED_MAX_ROWS
     b = p * log_road
@@ -98,12 +99,15 @@ class VerticalWorld(nn.Module):
         min_depth_m, max_depth_m: the head's depth range.
         camera_height_m: the height of the road below the camera.
         far_m: the prior's depth at and above the horizon.
+        residual: add channel 0 as a residual score; False ignores it, so that depth is the vertical world's alone.
     """
 
-    def __init__(self, min_depth_m: float, max_depth_m: float, camera_height_m: float, far_m: float) -> None:
+    def __init__(self, min_depth_m: float, max_depth_m: float, camera_height_m: float, far_m: float,
+                 residual: bool = True) -> None:
         super().__init__()
         self.min_depth_m, self.max_depth_m = float(min_depth_m), float(max_depth_m)
         self.camera_height_m, self.far_m = float(camera_height_m), float(far_m)
+        self.residual = bool(residual)
         self.last_ground_logit: torch.Tensor | None = None
 
     def log_depth(self, ground_logit: torch.Tensor, K: torch.Tensor | None) -> torch.Tensor:
@@ -119,11 +123,12 @@ class VerticalWorld(nn.Module):
             self.last_ground_logit = ground_logit
         depth = torch.exp(self.log_depth(ground_logit, K))
         share = _log_share(depth, self.min_depth_m, self.max_depth_m).clamp(1e-4, 1.0 - 1e-4)
-        return residual + torch.log(share) - torch.log1p(-share)
+        score = torch.log(share) - torch.log1p(-share)
+        return score + residual if self.residual else score
 
     def extra_repr(self) -> str:
         """Return the settings shown by ``print(model)``."""
-        return f"camera_height_m={self.camera_height_m}, far_m={self.far_m}"
+        return f"camera_height_m={self.camera_height_m}, far_m={self.far_m}, residual={self.residual}"
 
 
 def pop_ground_logit(model: nn.Module) -> torch.Tensor | None:

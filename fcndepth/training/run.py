@@ -61,6 +61,26 @@ def prepare_source(cfg: DictConfig, dist_info: DistInfo) -> Any:
     return source
 
 
+def car_camera_options(model: torch.nn.Module) -> list[str]:
+    """Return the ``model.*`` options of ``model`` that assume a car camera above a level road (vertical world,
+    road anchor)."""
+    found = ["model.vertical_world"] if getattr(model, "vertical_world", False) else []
+    cues = getattr(model, "cues", None)
+    return found + (["model.road_anchor"] if getattr(cues, "road_anchor", False) else [])
+
+
+def warn_car_camera_options(model: torch.nn.Module, cfg: DictConfig, dist_info: DistInfo) -> None:
+    """Warn (log and print) when a car-camera option meets training data with drone flights."""
+    options = car_camera_options(model)
+    drones = float(OmegaConf.select(cfg, "data.drone_fraction", default=0.0) or 0.0)
+    if options and drones > 0 and dist_info.is_main:
+        msg = (f"warning: {' and '.join(options)} assume a car camera {model.cues.camera_height_m} m above a level "
+               f"road, but data.drone_fraction={drones:g} trains on drone flights too, where that is wrong; "
+               "set data.drone_fraction=0")
+        log.warning(msg)
+        print(msg)
+
+
 def train_from_config(cfg: DictConfig) -> dict[str, Any]:
     """Train ``cfg.model`` on ``cfg.data``'s train split (validating on ``val``); return a summary dict.
 
@@ -87,6 +107,7 @@ def train_from_config(cfg: DictConfig) -> dict[str, Any]:
     val_set = source.dataset("val") if "val" in source.splits else None
     seed_everything(int(cfg.seed))  # the same initial weights whatever the data source drew while preparing
     model = instantiate(cfg.model)
+    warn_car_camera_options(model, cfg, dist_info)
     meta = run_meta(cfg, model, source)
     config = OmegaConf.to_container(cfg, resolve=True)
     model_config = OmegaConf.to_container(cfg.model, resolve=True)

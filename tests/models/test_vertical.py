@@ -177,3 +177,35 @@ class TestTrainerTerm:
     def test_a_bad_weight_names_the_option(self):
         with pytest.raises(ConfigError, match="trainer.ground_weight"):
             TrainerSettings(ground_weight=-1.0)
+
+
+class TestCarCameraWarning:
+    def test_names_the_options_and_the_drone_share(self, capsys):
+        from omegaconf import OmegaConf
+
+        from fcndepth.training.distributed import DistInfo
+        from fcndepth.training.run import car_camera_options, warn_car_camera_options
+
+        anchored = DepthFCN(inputs="image", widths=(8, 8, 16, 16, 32), road_anchor=True)
+        assert car_camera_options(small_vw()) == ["model.vertical_world"]
+        assert car_camera_options(anchored) == ["model.road_anchor"]
+        assert car_camera_options(DepthFCN(inputs="image", widths=(8, 8, 16, 16, 32))) == []
+        warn_car_camera_options(small_vw(), OmegaConf.create({"data": {"drone_fraction": 0.3}}), DistInfo())
+        out = capsys.readouterr().out
+        assert "model.vertical_world" in out and "data.drone_fraction=0.3" in out and "1.65 m" in out
+        warn_car_camera_options(small_vw(), OmegaConf.create({"data": {"drone_fraction": 0.0}}), DistInfo())
+        warn_car_camera_options(small_vw(), OmegaConf.create({"data": {"root": "kitti"}}), DistInfo())
+        assert capsys.readouterr().out == ""
+
+
+def test_without_the_residual_the_depth_is_the_vertical_world_alone():
+    torch.manual_seed(0)
+    net = DepthFCN(inputs="image", widths=(8, 8, 16, 16, 32), decoder_widths=(16, 8), camera_channels=True,
+                   vertical_world=True, vertical_residual=False).eval()
+    with torch.no_grad():
+        net.up3.bias[0] = 5.0  # a residual that would move every depth
+        x = torch.rand(1, 3, 16, 64)
+        depth = net(x, K)
+        logit = net.up3(net.up2(net.up1(net.features(net.cues.append(x, K))[4])))[:, 1:2]
+    expected = net.vertical.log_depth(logit, K).exp()
+    assert torch.allclose(depth, expected, rtol=1e-4)
