@@ -65,8 +65,23 @@ def _plane_depth(ray: torch.Tensor, distance_m: float, far_m: float) -> torch.Te
 
 def _log_share(depth_m: torch.Tensor, min_depth_m: float, max_depth_m: float) -> torch.Tensor:
     """Return ``depth_m`` as a share of the log depth range, unclamped."""
+    return _share_of_log_depth(torch.log(depth_m), min_depth_m, max_depth_m)
+
+
+def _share_of_log_depth(log_depth: torch.Tensor, min_depth_m: float, max_depth_m: float) -> torch.Tensor:
+    """Return the log depth ``log_depth`` as a share of the log depth range, unclamped."""
     log_min, log_range = math.log(min_depth_m), math.log(max_depth_m) - math.log(min_depth_m)
-    return (torch.log(depth_m) - log_min) / log_range
+    return (log_depth - log_min) / log_range
+
+
+def log_depth_score(log_depth: torch.Tensor, min_depth_m: float, max_depth_m: float) -> torch.Tensor:
+    """Return the score :class:`~fcndepth.models.layers.LogDepthHead` maps to the log depth ``log_depth``.
+
+    ``sigmoid(z) = (log d - log min_depth_m) / (log max_depth_m - log min_depth_m)``, with the share kept inside
+    [1e-4, 1 - 1e-4] so that ``z`` stays finite. TorchScript-compatible.
+    """
+    share = _share_of_log_depth(log_depth, min_depth_m, max_depth_m).clamp(1e-4, 1.0 - 1e-4)
+    return torch.log(share) - torch.log1p(-share)
 
 
 def camera_channels(
@@ -156,9 +171,8 @@ def ground_prior_score(
 ) -> torch.Tensor:
     """Return the (B, 1, H, W) float32 head score of the :func:`street_depth` prior (road, optional walls).
 
-    The score ``z`` is the one :class:`~fcndepth.models.layers.LogDepthHead` maps to that depth:
-    ``sigmoid(z) = (log d - log min_depth_m) / (log max_depth_m - log min_depth_m)``, with the share kept
-    inside [1e-4, 1 - 1e-4] so that ``z`` stays finite. TorchScript-compatible, like :func:`camera_channels`.
+    The score ``z`` is the one :class:`~fcndepth.models.layers.LogDepthHead` maps to that depth
+    (:func:`log_depth_score`). TorchScript-compatible, like :func:`camera_channels`.
 
     Example:
         >>> K = torch.tensor([[[10.0, 0, 2], [0, 10.0, 1], [0, 0, 1]]])
@@ -167,8 +181,7 @@ def ground_prior_score(
         0.5
     """
     depth = street_depth(K, batch, height, width, camera_height_m, far_m, street_half_width_m, device)
-    share = _log_share(depth, min_depth_m, max_depth_m).clamp(1e-4, 1.0 - 1e-4)
-    return torch.log(share) - torch.log1p(-share)
+    return log_depth_score(torch.log(depth), min_depth_m, max_depth_m)
 
 
 def anchor_band(height: int, width: int) -> tuple[int, int, int]:

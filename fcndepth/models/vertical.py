@@ -31,11 +31,12 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from fcndepth.models.camera import _log_share, street_depth
+from fcndepth.models.camera import log_depth_score, street_depth
 from fcndepth.virtual_city import classes as C
 
-# Classes whose pixels take the prior: the road's depth below the horizon, far above it.
-PRIOR_CLASSES = (C.GROUND, C.ROAD, C.SIDEWALK, C.SKY)
+# Classes whose pixels take the prior (the road's depth below the horizon, far above it): every class that is not an
+# obstacle (ground, road, sidewalk, sky).
+PRIOR_CLASSES = tuple(k for k in range(C.NUM_CLASSES) if k not in C.OBSTACLE_CLASSES)
 # The ground logit's initial bias: p = sigmoid(3) = 0.95 everywhere, so the untrained head is near the flat road.
 INITIAL_GROUND_LOGIT = 3.0
 # A traced graph (ONNX export) unrolls the scan for the example's height; it covers this many rows whatever that
@@ -80,10 +81,7 @@ def vertical_world_log_depth(p: torch.Tensor, log_road: torch.Tensor) -> torch.T
 
 def ground_target(class_id: torch.Tensor) -> torch.Tensor:
     """Return the float (B, 1, H, W) target of the ground logit: 1 where ``class_id`` takes the prior, else 0."""
-    target = torch.zeros(class_id.shape, dtype=torch.float32, device=class_id.device)
-    for k in PRIOR_CLASSES:
-        target = torch.where(class_id == k, torch.ones_like(target), target)
-    return target
+    return torch.isin(class_id, torch.tensor(PRIOR_CLASSES, device=class_id.device)).float()
 
 
 class VerticalWorld(nn.Module):
@@ -121,9 +119,7 @@ class VerticalWorld(nn.Module):
         residual, ground_logit = scores[:, :1].float(), scores[:, 1:2].float()
         if self.training and not torch.jit.is_scripting():
             self.last_ground_logit = ground_logit
-        depth = torch.exp(self.log_depth(ground_logit, K))
-        share = _log_share(depth, self.min_depth_m, self.max_depth_m).clamp(1e-4, 1.0 - 1e-4)
-        score = torch.log(share) - torch.log1p(-share)
+        score = log_depth_score(self.log_depth(ground_logit, K), self.min_depth_m, self.max_depth_m)
         return score + residual if self.residual else score
 
     def extra_repr(self) -> str:
