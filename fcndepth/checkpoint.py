@@ -61,6 +61,7 @@ META_KEYS = (
 # the number of loader workers, the resume and overwrite switches) may differ between a run and its resumption.
 HASHED_SECTIONS = ("model", "data", "flow", "flow_input", "loss", "augment", "trainer", "seed")
 UNHASHED_TRAINER_KEYS = ("resume", "overwrite", "num_workers", "progress", "checkpoint_every_steps")
+RESIDENTIAL_DATA_KEYS = ("residential_fraction", "residential")
 UNHASHED_DATA_KEYS = ("root", "cache_dir", "data_dir", "workers", "num_workers", "device", "auto_prepare")
 # Options added after runs were trained without them, with the value that changes nothing: a key holding it is
 # left out of the hash, so a run started before the option existed still resumes with the newer yaml.
@@ -105,6 +106,9 @@ def config_hash(cfg: DictConfig | Mapping[str, Any], exclude: tuple[str, ...] = 
     if isinstance(picked.get("data"), dict):
         # Where the data lies and how it is loaded or rendered does not change what the model learnt.
         picked["data"] = {k: v for k, v in picked["data"].items() if k not in UNHASHED_DATA_KEYS}
+        # The residential districts' options change nothing while their share is 0: both out, as NEUTRAL_KEYS.
+        if not picked["data"].get("residential_fraction"):
+            picked["data"] = {k: v for k, v in picked["data"].items() if k not in RESIDENTIAL_DATA_KEYS}
     for section, neutral in NEUTRAL_KEYS.items():
         if isinstance(picked.get(section), dict):
             picked[section] = _drop_neutral(picked[section], neutral)

@@ -22,13 +22,14 @@ from fcndepth.eval_setup import EvalContext
 from fcndepth.evaluation import to_device
 from fcndepth.inference import predict_depth
 from fcndepth.io.kitti_text import ObjectLabel
-from fcndepth.io.png import KITTI_DEPTH_MAX_M, write_depth_png, write_rgb
+from fcndepth.io.png import KITTI_DEPTH_MAX_M, write_depth_png, write_rgb, write_uint8_png
+from fcndepth.models.vertical import ground_probability, recording_ground
 from fcndepth.obstacle_truth import ObstacleTruths, base_dataset
 from fcndepth.obstacle_view import PANEL_GAP_PX, FrameObstacles, compose_view, frame_obstacles, view_scale
 from fcndepth.predict_options import PredictOptions
 
 CSV_COLUMNS = ("index", "name", "has_prev", "min_depth_m", "median_depth_m", "max_depth_m", "nearest_obstacle_m",
-               "obstacle_pixels", "depth_png", "color_png", "view_png")
+               "obstacle_pixels", "ground_fraction", "depth_png", "color_png", "ground_png", "view_png")
 OBJECT_COLUMNS = ("index", "name", "label_index", "kind", "truth_source", "true_distance_m", "estimated_distance_m",
                   "relative_error")
 
@@ -68,21 +69,26 @@ def predict_frames(ctx: PredictContext, opts: PredictOptions, loader: Any, stems
     for raw in tqdm(loader, desc=what, disable=not opts.progress, dynamic_ncols=True):
         batch = to_device(raw, ctx.device)
         t1 = time.perf_counter()
-        pred = predict_depth(ctx.model, batch["image_t"], batch["image_prev"], ctx.flow_backend, ctx.flow_norm,
-                             batch=batch, precision=ctx.precision)
+        with recording_ground(ctx.model):
+            pred = predict_depth(ctx.model, batch["image_t"], batch["image_prev"], ctx.flow_backend, ctx.flow_norm,
+                                 batch=batch, precision=ctx.precision)
+            ground = ground_probability(ctx.model)
         t_model += time.perf_counter() - t1
         depth_b = pred[:, 0].cpu().double().numpy()
+        ground_b = ground[:, 0].cpu().numpy() if ground is not None else [None] * len(depth_b)
         images = raw["image_t"].permute(0, 2, 3, 1).numpy()
         Ks = raw["K"].double().numpy() if "K" in raw else [None] * len(depth_b)
         has_prev = raw["has_prev"].tolist() if "has_prev" in raw else [True] * len(depth_b)
         truths = ctx.truths(raw) if ctx.truths is not None else [None] * len(depth_b)
-        for depth, image, K, name, prev, truth in zip(depth_b, images, Ks, raw["name"], has_prev, truths,
-                                                      strict=True):
+        for depth, image, K, name, prev, truth, free in zip(depth_b, images, Ks, raw["name"], has_prev, truths,
+                                                            ground_b, strict=True):
             index, stem, name = len(rows), stems[len(rows)], str(name)
             shown = _obstacles(ctx, depth, K, truth, name)
             colour = colorize_depth(depth, ctx.norm, ctx.cmap)
             rgb = np.rint(np.clip(image, 0.0, 1.0) * 255.0).astype(np.uint8)
             row = _write_frame(out, stem, name, index, bool(prev), depth, K, colour, ctx.region)
+            if free is not None:
+                row.update(_write_ground(out, stem, free))
             row.update(_sector_columns(shown))
             objects += [{"index": index, "name": name, "label_index": o.label_index, "kind": o.kind,
                          "truth_source": o.source, "true_distance_m": o.true_m, "estimated_distance_m": o.estimated_m,
@@ -122,6 +128,13 @@ def _write_frame(out: Path, stem: str, frame_name: str, index: int, has_prev: bo
     return {"index": index, "name": frame_name, "has_prev": has_prev, **depth_summary(depth),
             "nearest_obstacle_m": nearest, "obstacle_pixels": n_pixels, "depth_png": depth_png.as_posix(),
             "color_png": color_png.as_posix()}
+
+
+def _write_ground(out: Path, stem: str, free: np.ndarray) -> dict[str, Any]:
+    """Write one frame's ground mask (255 × the probability of taking the prior); return its CSV columns."""
+    ground_png = Path("ground") / f"{stem}.png"
+    write_uint8_png(out / ground_png, np.rint(np.clip(free, 0.0, 1.0) * 255.0).astype(np.uint8))
+    return {"ground_fraction": float(np.mean(free > 0.5)), "ground_png": ground_png.as_posix()}
 
 
 def _sector_columns(shown: FrameObstacles | None) -> dict[str, float]:

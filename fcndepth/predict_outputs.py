@@ -21,8 +21,8 @@ from tqdm.auto import tqdm
 from fcndepth.errors import ConfigError, DataError
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
-# Every path the task writes, relative to the run folder: three folders of per-frame PNGs and the single files.
-OWNED_FOLDERS = ("depth", "depth_color", "view")
+# Every path the task writes, relative to the run folder: the folders of per-frame PNGs and the single files.
+OWNED_FOLDERS = ("depth", "depth_color", "view", "ground")
 VIDEO_NAME = "predict.mp4"
 OWNED_FILES = ("predictions.csv", "objects.csv", "preview.png", "predict.json", VIDEO_NAME)
 # Checked batches up to this size are kept for the prediction instead of being read a second time.

@@ -46,6 +46,16 @@ world:
   # little and hurt the image network (docs/training.md), so the default stays 0 (the older cities).
   closed_street_fraction: 0.0
   approach_fraction: 0.0
+# Share of sequences (drawn per sequence, from its own seed stream) whose city is a residential district: the
+# `world` options with `residential`'s on top. KITTI drives through such streets (houses, garages, fences close to
+# a narrow road) as well as through avenues; a city of them alone helps the courtyard and alley frames and hurts
+# the open roads (docs/training.md). 0 leaves both out of the hash (the older sets).
+residential_fraction: 0.0
+residential:
+  building_height_m: [6.0, 30.0]
+  lanes_per_direction: [1, 1]
+  sidewalk_m: [1.5, 3.0]
+  block_m: [30.0, 70.0]
 # Image effects, drawn per sequence and recorded in meta.json (fcndepth/virtual_city/effects.py).
 effects:
   haze_prob: 0.5

@@ -28,6 +28,9 @@ initialisation) and the logit of ``p``, which the trainer also supervises with t
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import torch
 from torch import nn
 
@@ -91,7 +94,8 @@ class VerticalWorld(nn.Module):
     :func:`vertical_world_log_depth` over the flat road of K and ``camera_height_m`` (``far_m`` at and above the
     horizon) is turned into the score :class:`~fcndepth.models.layers.LogDepthHead` maps to it, and the residual is
     added, as with the flat-road prior. In training mode (eager) the ground logit of the last call is kept in
-    ``last_ground_logit`` for :func:`pop_ground_logit`. No parameters or buffers; compiles with TorchScript.
+    ``last_ground_logit`` for :func:`pop_ground_logit`, and in eval mode within :func:`recording_ground`. No
+    parameters or buffers; compiles with TorchScript.
 
     Args:
         min_depth_m, max_depth_m: the head's depth range.
@@ -106,6 +110,8 @@ class VerticalWorld(nn.Module):
         self.min_depth_m, self.max_depth_m = float(min_depth_m), float(max_depth_m)
         self.camera_height_m, self.far_m = float(camera_height_m), float(far_m)
         self.residual = bool(residual)
+        # Keep the ground logit in eval mode too (recording_ground), for outputs that show the mask.
+        self.record = False
         self.last_ground_logit: torch.Tensor | None = None
 
     def log_depth(self, ground_logit: torch.Tensor, K: torch.Tensor | None) -> torch.Tensor:
@@ -117,7 +123,7 @@ class VerticalWorld(nn.Module):
     def forward(self, scores: torch.Tensor, K: torch.Tensor | None) -> torch.Tensor:
         """Return the (B, 1, H, W) float32 head score for ``scores`` (B, 2, H, W)."""
         residual, ground_logit = scores[:, :1].float(), scores[:, 1:2].float()
-        if self.training and not torch.jit.is_scripting():
+        if (self.training or self.record) and not torch.jit.is_scripting():
             self.last_ground_logit = ground_logit
         score = log_depth_score(self.log_depth(ground_logit, K), self.min_depth_m, self.max_depth_m)
         return score + residual if self.residual else score
@@ -136,11 +142,32 @@ def pop_ground_logit(model: nn.Module) -> torch.Tensor | None:
     return None
 
 
+@contextmanager
+def recording_ground(model: nn.Module) -> Iterator[None]:
+    """Within the block, ``model``'s vertical world keeps its ground logit in eval mode too (:func:`pop_ground_logit`
+    returns it after each call); a model without one is left as it is."""
+    heads = [m for m in model.modules() if isinstance(m, VerticalWorld)]
+    for head in heads:
+        head.record = True
+    try:
+        yield
+    finally:
+        for head in heads:
+            head.record, head.last_ground_logit = False, None
+
+
+def ground_probability(model: nn.Module) -> torch.Tensor | None:
+    """Return (and forget) the (B, 1, H, W) float32 probability that each pixel takes the prior (ground or sky) of
+    ``model``'s last recorded call, or None if it has no vertical world (:func:`recording_ground`)."""
+    logit = pop_ground_logit(model)
+    return None if logit is None else torch.sigmoid(logit.detach().float())
+
+
 def ground_loss(logit: torch.Tensor, class_id: torch.Tensor) -> torch.Tensor:
     """Return the mean binary cross-entropy of the ground ``logit`` (B, 1, H, W) against ``class_id``'s target."""
     target = ground_target(class_id)
     return nn.functional.binary_cross_entropy_with_logits(logit.float(), target)
 
 
-__all__ = ["PRIOR_CLASSES", "VerticalWorld", "ground_loss", "ground_target", "pop_ground_logit",
-           "vertical_world_log_depth"]
+__all__ = ["PRIOR_CLASSES", "VerticalWorld", "ground_loss", "ground_probability", "ground_target", "pop_ground_logit",
+           "recording_ground", "vertical_world_log_depth"]

@@ -4,6 +4,8 @@ Writes into the run folder (``fcndepth.tasks.output_dir``):
 
 - ``depth/<frame>.png``: KITTI 16-bit depth (value / 256 m, 0 = invalid) at the resolution the model ran at;
 - ``depth_color/<frame>.png``: the depth on a matplotlib colormap (near = warm), log scale by default;
+- ``ground/<frame>.png`` (networks with ``model.vertical_world``): the ground mask, 8-bit, 255 × the probability
+  that the pixel takes the prior (ground or sky, free space) and 0 where it stands upright (an obstacle);
 - ``view/<frame>.png``: RGB beside the colour depth with the sector bars, and on labelled KITTI object frames the
   road users' boxes with true and estimated distance (:mod:`fcndepth.obstacle_view`);
 - ``predict.mp4``: those views as a video at ``task.fps`` (:mod:`fcndepth.video`);

@@ -20,6 +20,8 @@ RENDERER_VERSION = 3
 # World options added after sets were rendered without them, with the value that changes nothing: left out of
 # the hash at that value, so those sets keep their folder name.
 NEUTRAL_WORLD = {"closed_street_fraction": 0.0, "approach_fraction": 0.0}
+# Generator options added later in the same way: left out of the hash while residential_fraction is 0.
+NEUTRAL_TOP = ("residential_fraction", "residential")
 
 
 @dataclass
@@ -39,6 +41,10 @@ class GeneratorConfig:
         shadow_texel_m: size of a shadow-map texel on the ground.
         world: the city generator's parameters (:class:`WorldConfig`).
         effects: image effects (:class:`EffectsConfig`).
+        residential_fraction: share of sequences (drawn per sequence) whose city is a residential district: built
+            with :meth:`residential_world`, ``world`` with the ``residential`` options on top.
+        residential: :class:`WorldConfig` options that make a city residential (e.g. low houses, one lane each way,
+            narrow sidewalks, small blocks); the others are ``world``'s.
     """
 
     height: int = 128
@@ -54,10 +60,14 @@ class GeneratorConfig:
     shadow_texel_m: float = 0.4
     world: WorldConfig = field(default_factory=WorldConfig)
     effects: EffectsConfig = field(default_factory=EffectsConfig)
+    residential_fraction: float = 0.0
+    residential: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if isinstance(self.world, dict):
             self.world = make_dataclass_from(WorldConfig, self.world, "world")
+        self.residential = dict(self.residential or {})
+        self.residential_world()  # ConfigError now, naming residential, on an unknown or bad option
         if isinstance(self.effects, dict):
             self.effects = make_dataclass_from(EffectsConfig, self.effects, "effects")
         check_resolution(self.height, self.width)
@@ -73,6 +83,7 @@ class GeneratorConfig:
         checks = [
             ("frames_per_sequence", 1 <= self.frames_per_sequence <= 100000, "an integer >= 1"),
             ("drone_fraction", 0.0 <= self.drone_fraction <= 1.0, "within [0, 1]"),
+            ("residential_fraction", 0.0 <= self.residential_fraction <= 1.0, "within [0, 1]"),
             ("max_depth_m", 1.0 <= self.max_depth_m <= 255.0, "within [1, 255] (KITTI depth PNGs end at 256 m)"),
             ("render_distance_m", self.render_distance_m >= self.max_depth_m, "at least max_depth_m"),
             ("fps", 0.5 <= self.fps <= 1000.0, "within [0.5, 1000]"),
@@ -86,8 +97,35 @@ class GeneratorConfig:
         """Return the config as plain JSON-ready values (with the renderer version)."""
         out = asdict(self)
         out["world"] = {k: v for k, v in out["world"].items() if k not in NEUTRAL_WORLD or v != NEUTRAL_WORLD[k]}
+        if not self.residential_fraction:
+            for k in NEUTRAL_TOP:
+                del out[k]
         out["renderer_version"] = RENDERER_VERSION
         return out
+
+    def residential_world(self) -> WorldConfig:
+        """Return the city generator's parameters of a residential sequence: ``world`` with ``residential`` on top.
+
+        Raises:
+            ConfigError: naming ``residential`` and the known options, on an unknown or invalid one.
+        """
+        known = set(WorldConfig.__dataclass_fields__)
+        unknown = sorted(set(self.residential) - known)
+        if unknown:
+            raise ConfigError(f"residential: unknown option(s) {unknown}; known: {sorted(known)}")
+        try:
+            return WorldConfig(**{**asdict(self.world), **self.residential})
+        except ConfigError as err:
+            raise ConfigError(f"residential: {err}") from None
+
+    def is_residential(self, split: str, index: int) -> bool:
+        """Return whether sequence ``index`` of ``split`` is residential (its own seed stream: the other draws of
+        a sequence are those of a set without residential sequences)."""
+        if not self.residential_fraction:
+            return False
+        seq = np.random.SeedSequence([int(self.seed), zlib.crc32(split.encode()), int(index),
+                                      zlib.crc32(b"residential")])
+        return bool(np.random.default_rng(seq).random() < self.residential_fraction)
 
     def key(self) -> str:
         """Return a 12-hex-digit hash of :meth:`to_dict`: the name of the dataset folder."""

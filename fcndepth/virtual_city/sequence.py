@@ -36,14 +36,17 @@ class SequencePlan:
     effects: SequenceEffects
     num_frames: int
     fps: float
+    residential: bool = False
 
     def poses(self) -> np.ndarray:
         """Return the (N, 4, 4) T_world_cam of the sequence's frames."""
         return np.stack([self.trajectory.pose(i / self.fps) for i in range(self.num_frames)])
 
     def metadata(self, cfg: GeneratorConfig) -> dict:
-        """Return the JSON metadata of the sequence: config, seeds, trajectory, lighting, effects."""
-        return {
+        """Return the JSON metadata of the sequence: config, seeds, trajectory, lighting, effects (and whether its
+        city is residential, in sets that have residential sequences)."""
+        district = {"residential": self.residential} if cfg.residential_fraction else {}
+        return {**district,
             "generator": cfg.to_dict(), "config_key": cfg.key(), "split": self.split, "index": self.index,
             "seed_entropy": [int(cfg.seed), self.split, self.index], "world_seed": self.world.seed,
             "num_objects": len(self.world.prims),
@@ -57,14 +60,15 @@ class SequencePlan:
 def plan_sequence(cfg: GeneratorConfig, split: str, index: int) -> SequencePlan:
     """Return the plan of sequence ``index`` of ``split`` (the same config always gives the same plan)."""
     rng = np.random.default_rng(cfg.sequence_seed(split, index))
-    world = generate_world(int(rng.integers(0, 2**31 - 1)), cfg.world)
+    residential = cfg.is_residential(split, index)
+    world = generate_world(int(rng.integers(0, 2**31 - 1)), cfg.residential_world() if residential else cfg.world)
     lighting = sample_lighting(rng, world.seed)
     num_frames = cfg.frames_per_sequence + 1
     drone = bool(rng.random() < cfg.drone_fraction)
     traj = sample_trajectory(rng, world, num_frames / cfg.fps, drone)
     K = sample_intrinsics(rng, cfg.height, cfg.width)
     effects = sample_effects(rng, cfg.effects)
-    return SequencePlan(split, index, world, lighting, traj, K, effects, num_frames, cfg.fps)
+    return SequencePlan(split, index, world, lighting, traj, K, effects, num_frames, cfg.fps, residential)
 
 
 def make_renderer(cfg: GeneratorConfig, plan: SequencePlan, device: str | torch.device = "cpu") -> Renderer:

@@ -73,6 +73,8 @@ class VirtualCitySource:
         shadow_texel_m: shadow-map texel size.
         world: city generator options (``fcndepth.virtual_city.world.WorldConfig``).
         effects: image effects (``fcndepth.virtual_city.effects.EffectsConfig``).
+        residential_fraction: share of sequences whose city is a residential district (``residential``).
+        residential: city generator options of those sequences, over ``world``'s.
         fit: how items reach another resolution: ``resize`` or ``crop`` (centre crop to the aspect, then resize).
         auto_prepare: ``dataset()`` renders a missing set instead of raising.
         workers: processes rendering sequences in parallel (1 = in this process).
@@ -84,7 +86,8 @@ class VirtualCitySource:
                  seed: int = 0, drone_fraction: float = 0.3, max_depth_m: float = 200.0,
                  render_distance_m: float = 300.0, fps: float = 10.0, shadows: bool = True,
                  shadow_texel_m: float = 0.4, world: dict | None = None, effects: dict | None = None,
-                 fit: str = "resize", auto_prepare: bool = True, workers: int = 1, device: str = "cpu") -> None:
+                 residential_fraction: float = 0.0, residential: dict | None = None, fit: str = "resize",
+                 auto_prepare: bool = True, workers: int = 1, device: str = "cpu") -> None:
         if fit not in FITS:
             raise ConfigError(f"data.fit: expected one of {FITS}, got {fit!r}")
         if int(workers) < 1:
@@ -102,6 +105,7 @@ class VirtualCitySource:
             max_depth_m=float(max_depth_m), render_distance_m=float(render_distance_m), fps=float(fps),
             shadows=bool(shadows), shadow_texel_m=float(shadow_texel_m),
             world=dict(_plain(world) or {}), effects=dict(_plain(effects) or {}),
+            residential_fraction=float(residential_fraction), residential=dict(_plain(residential) or {}),
         )
         self.fit, self.auto_prepare = fit, bool(auto_prepare)
         self.workers, self.device = int(workers), str(device)
