@@ -23,3 +23,6 @@ style_aug_p: 0.5
 vertical_world: true
 # Add the last layer's residual score to the vertical world's depth; false: the ground mask and the geometry alone.
 vertical_residual: true
+# Tilt the vertical world's road by the camera's roll and pitch as the network reads them from the image (a linear
+# layer on the bottleneck's mean; fcndepth.models.camera.tilted_road_depth); false: a level road.
+vertical_tilt: false

@@ -157,6 +157,35 @@ def street_depth(
     return depth
 
 
+def tilted_road_depth(K: torch.Tensor | None, tilt: torch.Tensor, height: int, width: int, camera_height_m: float,
+                      far_m: float) -> torch.Tensor:
+    """Return the (B, 1, H, W) float32 depth of a road ``camera_height_m`` below a tilted camera, capped at ``far_m``.
+
+    ``tilt`` (B, 2) is ``(a, b)``: the road's downward normal in camera coordinates (x right, y down, z forward)
+    is ``(a, 1, b) / sqrt(1 + a² + b²)``, so ``a`` rolls the horizon (a > 0: the road rises to the left of the
+    image) and ``b`` pitches it (b > 0: the camera looks down, the horizon moves up by about ``fy · b`` rows). A
+    pixel's ray ``((u - c_x) / f_x, (v - c_y) / f_y, 1)`` meets the road at ``z = camera_height_m / (n · ray)``.
+    ``tilt = 0`` gives :func:`street_depth`'s level road exactly. Differentiable in ``tilt``; TorchScript-compatible.
+
+    Example:
+        >>> K = torch.tensor([[[10.0, 0, 2], [0, 10.0, 1], [0, 0, 1]]])
+        >>> level = tilted_road_depth(K, torch.zeros(1, 2), 4, 5, 2.0, 50.0)
+        >>> [round(float(z), 2) for z in level[0, 0, :, 0]]  # rows 0-3: far above the horizon, then 20 m, 10 m
+        [50.0, 50.0, 20.0, 10.0]
+        >>> down = tilted_road_depth(K, torch.tensor([[0.0, 0.1]]), 4, 5, 2.0, 50.0)
+        >>> round(float(down[0, 0, 1, 0]), 2)  # the horizon's row now sees the road at 2 / (0.1 / sqrt(1.01))
+        20.1
+    """
+    K = _intrinsics(K, tilt.shape[0], height, width, tilt.device)
+    fx, cx = K[:, 0, 0].view(-1, 1, 1, 1), K[:, 0, 2].view(-1, 1, 1, 1)
+    fy, cy = K[:, 1, 1].view(-1, 1, 1, 1), K[:, 1, 2].view(-1, 1, 1, 1)
+    u = torch.arange(width, dtype=torch.float32, device=K.device).view(1, 1, 1, width)
+    v = torch.arange(height, dtype=torch.float32, device=K.device).view(1, 1, height, 1)
+    a, b = tilt[:, 0].float().view(-1, 1, 1, 1), tilt[:, 1].float().view(-1, 1, 1, 1)
+    ray = (a * (u - cx) / fx + (v - cy) / fy + b) * torch.rsqrt(1.0 + a * a + b * b)
+    return _plane_depth(ray, camera_height_m, far_m)
+
+
 def ground_prior_score(
     K: torch.Tensor | None,
     batch: int,

@@ -36,6 +36,9 @@ from fcndepth.models.layers import (
 )
 from fcndepth.models.vertical import INITIAL_GROUND_LOGIT, VerticalWorld
 
+# The largest tilt of the road the head can give (each of its two components): 0.1 is 5.7 degrees of pitch or roll.
+MAX_TILT = 0.1
+
 
 class DepthFCN(Encoder):
     """Return metric depth from an RGB frame, optionally with the optical flow to the previous frame.
@@ -81,6 +84,10 @@ class DepthFCN(Encoder):
             car cameras, like ``road_anchor``.
         vertical_residual: with ``vertical_world``, add the residual score to the vertical world's; False leaves
             depth to the ground mask and the geometry alone.
+        vertical_tilt: with ``vertical_world``, tilt its road by the camera's roll and pitch as the network reads
+            them: a linear layer on the mean of the bottleneck features gives the road's tilt
+            (:func:`fcndepth.models.camera.tilted_road_depth`, at most :data:`MAX_TILT` each way, zero, the level
+            road, at initialisation). False: the road is level, as a KITTI camera's nearly is.
 
     The camera options live in ``self.cues`` (:class:`~fcndepth.models.camera.CameraCues`, shared with
     :class:`~fcndepth.models.fast.FastDepthFCN`).
@@ -120,9 +127,12 @@ class DepthFCN(Encoder):
         style_aug_p: float = 0.5,
         vertical_world: bool = False,
         vertical_residual: bool = True,
+        vertical_tilt: bool = False,
     ) -> None:
         if vertical_world and ground_prior:
             raise ConfigError("model.vertical_world replaces model.ground_prior: set ground_prior: false")
+        if vertical_tilt and not vertical_world:
+            raise ConfigError("model.vertical_tilt tilts the vertical world's road: set model.vertical_world: true")
         in_channels = input_channels(str(inputs))
         min_depth_m, max_depth_m = check_depth_range(min_depth_m, max_depth_m, "model")
         cues = CameraCues(min_depth_m, max_depth_m, camera_channels, camera_height_m, ground_prior,
@@ -149,6 +159,12 @@ class DepthFCN(Encoder):
         self.up3 = upconv(d2 + extra2, 2 if self.vertical_world else 1, 4)
         self.vertical = VerticalWorld(self.min_depth_m, self.max_depth_m, camera_height_m, ground_prior_far_m,
                                       residual=vertical_residual)
+        # The road's tilt (roll and pitch of the camera over it) from the bottleneck's mean, zero at initialisation.
+        self.vertical_tilt, self.max_tilt = bool(vertical_tilt), MAX_TILT
+        self.tilt = nn.Linear(self.widths[4], 2) if self.vertical_tilt else nn.Identity()
+        if isinstance(self.tilt, nn.Linear):
+            nn.init.zeros_(self.tilt.weight)
+            nn.init.zeros_(self.tilt.bias)
         self.head = LogDepthHead(self.min_depth_m, self.max_depth_m)
         # Zero bias and small weights in the last layer: the untrained net predicts about the geometric
         # mean of the range everywhere instead of saturating the sigmoid at one end (the flat road with a
@@ -180,7 +196,10 @@ class DepthFCN(Encoder):
         if self.skip:
             u2 = torch.cat([u2, f2], dim=1)
         score = self.up3(u2)
-        if self.vertical_world:
+        if self.vertical_tilt:
+            tilt = self.max_tilt * torch.tanh(self.tilt(f5.float().mean(dim=(2, 3))))
+            score = self.vertical(score, K, tilt)
+        elif self.vertical_world:
             score = self.vertical(score, K)
         return self.cues.anchor(self.head(self.cues.prior(score, K)), K)
 
@@ -195,5 +214,6 @@ class DepthFCN(Encoder):
         return (
             f"inputs={self.inputs!r}, widths={self.widths}, decoder_widths={self.decoder_widths}, skip={self.skip}, "
             f"norm={self.norm!r}, style_aug={self.style.mode!r}, vertical_world={self.vertical_world}, "
+            f"vertical_tilt={self.vertical_tilt}, "
             f"depth_range_m=({self.min_depth_m}, {self.max_depth_m})"
         )

@@ -34,7 +34,7 @@ from contextlib import contextmanager
 import torch
 from torch import nn
 
-from fcndepth.models.camera import log_depth_score, street_depth
+from fcndepth.models.camera import log_depth_score, street_depth, tilted_road_depth
 from fcndepth.virtual_city import classes as C
 
 # Classes whose pixels take the prior (the road's depth below the horizon, far above it): every class that is not an
@@ -114,18 +114,23 @@ class VerticalWorld(nn.Module):
         self.record = False
         self.last_ground_logit: torch.Tensor | None = None
 
-    def log_depth(self, ground_logit: torch.Tensor, K: torch.Tensor | None) -> torch.Tensor:
-        """Return the (B, 1, H, W) float32 log depth of the vertical world for the ground logits."""
+    def log_depth(self, ground_logit: torch.Tensor, K: torch.Tensor | None,
+                  tilt: torch.Tensor | None = None) -> torch.Tensor:
+        """Return the (B, 1, H, W) float32 log depth of the vertical world for the ground logits, over the level
+        road or, with ``tilt`` (B, 2), over the tilted one of :func:`~fcndepth.models.camera.tilted_road_depth`."""
         b, _, h, w = ground_logit.shape
-        road = street_depth(K, b, h, w, self.camera_height_m, self.far_m, 0.0, ground_logit.device)
+        if tilt is None:
+            road = street_depth(K, b, h, w, self.camera_height_m, self.far_m, 0.0, ground_logit.device)
+        else:
+            road = tilted_road_depth(K, tilt, h, w, self.camera_height_m, self.far_m)
         return vertical_world_log_depth(torch.sigmoid(ground_logit.float()), torch.log(road))
 
-    def forward(self, scores: torch.Tensor, K: torch.Tensor | None) -> torch.Tensor:
-        """Return the (B, 1, H, W) float32 head score for ``scores`` (B, 2, H, W)."""
+    def forward(self, scores: torch.Tensor, K: torch.Tensor | None, tilt: torch.Tensor | None = None) -> torch.Tensor:
+        """Return the (B, 1, H, W) float32 head score for ``scores`` (B, 2, H, W) (and the road's ``tilt``)."""
         residual, ground_logit = scores[:, :1].float(), scores[:, 1:2].float()
         if (self.training or self.record) and not torch.jit.is_scripting():
             self.last_ground_logit = ground_logit
-        score = log_depth_score(self.log_depth(ground_logit, K), self.min_depth_m, self.max_depth_m)
+        score = log_depth_score(self.log_depth(ground_logit, K, tilt), self.min_depth_m, self.max_depth_m)
         return score + residual if self.residual else score
 
     def extra_repr(self) -> str:
