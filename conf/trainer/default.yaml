@@ -56,3 +56,6 @@ ema_decay: null
 # Weight of the ground mask's cross-entropy against the rendered classes, for networks with model.vertical_world
 # (fcndepth.models.vertical; docs/models.md); the other networks have no ground mask and ignore it.
 ground_weight: 1.0
+# Weight of the road tilt's loss against the camera's true roll and pitch, for networks with model.vertical_tilt
+# (fcndepth.models.vertical.tilt_loss); data without the truth (road_tilt) leaves the tilt to the depth loss.
+tilt_weight: 1.0

@@ -161,6 +161,7 @@ class DepthFCN(Encoder):
                                       residual=vertical_residual)
         # The road's tilt (roll and pitch of the camera over it) from the bottleneck's mean, zero at initialisation.
         self.vertical_tilt, self.max_tilt = bool(vertical_tilt), MAX_TILT
+        self.last_tilt: torch.Tensor | None = None
         self.tilt = nn.Linear(self.widths[4], 2) if self.vertical_tilt else nn.Identity()
         if isinstance(self.tilt, nn.Linear):
             nn.init.zeros_(self.tilt.weight)
@@ -198,6 +199,8 @@ class DepthFCN(Encoder):
         score = self.up3(u2)
         if self.vertical_tilt:
             tilt = self.max_tilt * torch.tanh(self.tilt(f5.float().mean(dim=(2, 3))))
+            if self.training and not torch.jit.is_scripting():
+                self.last_tilt = tilt  # for the trainer's tilt term (fcndepth.models.vertical.pop_tilt)
             score = self.vertical(score, K, tilt)
         elif self.vertical_world:
             score = self.vertical(score, K)

@@ -168,11 +168,46 @@ def ground_probability(model: nn.Module) -> torch.Tensor | None:
     return None if logit is None else torch.sigmoid(logit.detach().float())
 
 
+# The tilt error (radians) at which tilt_loss turns from quadratic to linear: 0.01 is 0.57 degrees, about 2.5 rows
+# of horizon at the main job's 128 x 416.
+TILT_SCALE = 0.01
+
+
+def road_tilt_from_pose(T_world_cam: torch.Tensor) -> torch.Tensor:
+    """Return the (..., 2) tilt ``(a, b)`` of :func:`~fcndepth.models.camera.tilted_road_depth` of a camera with pose
+    ``T_world_cam`` (..., 4, 4) (world z up, camera x right, y down, z forward) over the plane z = 0: the world's
+    down direction in camera coordinates, ``n = Rᵀ (0, 0, -1)``, divided by its y component."""
+    n = -T_world_cam[..., 2, :3]  # R's third row: the world's z axis in camera coordinates
+    return torch.stack([n[..., 0] / n[..., 1], n[..., 2] / n[..., 1]], dim=-1)
+
+
+def pop_tilt(model: nn.Module) -> torch.Tensor | None:
+    """Return (and forget) the (B, 2) road tilt of ``model``'s last training call, or None if it has no tilt head."""
+    for module in model.modules():
+        tilt = getattr(module, "last_tilt", None)
+        if isinstance(tilt, torch.Tensor):
+            module.last_tilt = None
+            return tilt
+    return None
+
+
+def tilt_loss(tilt: torch.Tensor, target: torch.Tensor, max_tilt: float) -> torch.Tensor:
+    """Return the mean Huber loss of the predicted road ``tilt`` (B, 2) against ``target`` (B, 2), in units of
+    :data:`TILT_SCALE`, over the samples whose target the head can reach (both components within ``max_tilt``:
+    a drone's steep views are left out); 0 where there are none."""
+    reachable = (target.abs() <= max_tilt).all(dim=1) & torch.isfinite(target).all(dim=1)
+    if not bool(reachable.any()):
+        return tilt.sum() * 0.0
+    err = (tilt[reachable].float() - target[reachable].float()) / TILT_SCALE
+    return nn.functional.huber_loss(err, torch.zeros_like(err), delta=1.0)
+
+
 def ground_loss(logit: torch.Tensor, class_id: torch.Tensor) -> torch.Tensor:
     """Return the mean binary cross-entropy of the ground ``logit`` (B, 1, H, W) against ``class_id``'s target."""
     target = ground_target(class_id)
     return nn.functional.binary_cross_entropy_with_logits(logit.float(), target)
 
 
-__all__ = ["PRIOR_CLASSES", "VerticalWorld", "ground_loss", "ground_probability", "ground_target", "pop_ground_logit",
-           "recording_ground", "vertical_world_log_depth"]
+__all__ = ["PRIOR_CLASSES", "TILT_SCALE", "VerticalWorld", "ground_loss", "ground_probability", "ground_target",
+           "pop_ground_logit", "pop_tilt", "recording_ground", "road_tilt_from_pose", "tilt_loss",
+           "vertical_world_log_depth"]

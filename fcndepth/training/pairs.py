@@ -70,6 +70,9 @@ def hflip_pairs(batch: Mapping[str, Any], mask: torch.Tensor) -> dict[str, Any]:
         T = out["T_prev_from_t"]
         S = torch.diag(torch.tensor([-1.0, 1.0, 1.0, 1.0], dtype=T.dtype, device=T.device))
         out["T_prev_from_t"] = torch.where(mask.view(-1, 1, 1).to(T.device), S @ T @ S, T)
+    if "road_tilt" in out:  # the mirror negates the roll
+        tilt = out["road_tilt"]
+        out["road_tilt"] = torch.where(mask.view(-1, 1).to(tilt.device), tilt * tilt.new_tensor([-1.0, 1.0]), tilt)
     return out
 
 

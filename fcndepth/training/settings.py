@@ -64,6 +64,10 @@ class TrainerSettings:
         ground_weight: weight of the ground mask's binary cross-entropy against the renderer's classes, for a
             network with a vertical world (``model.vertical_world``; :func:`fcndepth.models.vertical.ground_loss`);
             other networks have no ground mask and ignore it.
+        tilt_weight: weight of the road tilt's Huber loss against the camera's true roll and pitch (``road_tilt`` of
+            the virtual city's items), for a network with ``model.vertical_tilt``
+            (:func:`fcndepth.models.vertical.tilt_loss`); data without ``road_tilt`` leaves the tilt to the depth
+            loss alone.
 
     Raises:
         ConfigError: naming the field for an out-of-range or unknown value.
@@ -100,6 +104,7 @@ class TrainerSettings:
     tensorboard: bool = False
     ema_decay: float | None = None
     ground_weight: float = 1.0
+    tilt_weight: float = 1.0
 
     def __post_init__(self) -> None:
         self.lr_milestones = tuple(float(m) for m in self.lr_milestones)
@@ -135,8 +140,10 @@ class TrainerSettings:
         if self.checkpoint_every_steps is not None and int(self.checkpoint_every_steps) < 1:
             raise ConfigError(f"trainer.checkpoint_every_steps must be >= 1 or null, got {self.checkpoint_every_steps}")
         self.ema_decay = check_decay(self.ema_decay)
-        if not (float(self.ground_weight) >= 0 and math.isfinite(float(self.ground_weight))):
-            raise ConfigError(f"trainer.ground_weight must be a finite weight >= 0, got {self.ground_weight}")
+        for name in ("ground_weight", "tilt_weight"):
+            value = float(getattr(self, name))
+            if not (value >= 0 and math.isfinite(value)):
+                raise ConfigError(f"trainer.{name} must be a finite weight >= 0, got {getattr(self, name)}")
         if not isinstance(self.overwrite, bool):
             raise ConfigError(f"trainer.overwrite: expected true or false, got {self.overwrite!r}")
 

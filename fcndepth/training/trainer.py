@@ -30,7 +30,8 @@ from fcndepth.evaluation import check_data_for_inputs, evaluate_model, make_load
 from fcndepth.flow.normalize import FlowNormalization
 from fcndepth.inference import FlowBackend, apply_precision, batch_intrinsics, model_input
 from fcndepth.io.atomic import write_json_atomic
-from fcndepth.models.vertical import ground_loss, pop_ground_logit
+from fcndepth.models.fcn import MAX_TILT
+from fcndepth.models.vertical import ground_loss, pop_ground_logit, pop_tilt, tilt_loss
 from fcndepth.training.distributed import DistInfo, mean_over_processes
 from fcndepth.training.ema import WeightAverage
 from fcndepth.training.epoch_totals import EpochTotals
@@ -214,7 +215,8 @@ class Trainer:
             x = x.contiguous(memory_format=torch.channels_last)
         with autocast(self.device, self.precision):
             pred = self.net(x, K=batch_intrinsics(batch, self.device))
-        loss = self.loss_fn(pred.float(), batch["depth"], batch["valid"]) + self._ground_term(batch)
+        loss = self.loss_fn(pred.float(), batch["depth"], batch["valid"]) + self._ground_term(batch) \
+            + self._tilt_term(batch)
         if not torch.isfinite(loss):
             raise ConfigError(
                 f"training loss became {float(loss.detach())} at step {self.step}: lower trainer.lr "
@@ -240,6 +242,14 @@ class Trainer:
                             "per-pixel classes (class_id), which the training data lacks; train on the virtual city, "
                             "or set trainer.ground_weight=0")
         return self.settings.ground_weight * ground_loss(logit, batch["class_id"])
+
+    def _tilt_term(self, batch: Mapping[str, Any]) -> torch.Tensor | float:
+        """Return ``tilt_weight`` times the road tilt's loss of the last forward pass (0 without a tilt head, or
+        without ``road_tilt`` in the batch)."""
+        tilt = pop_tilt(self.model)
+        if tilt is None or self.settings.tilt_weight == 0 or "road_tilt" not in batch:
+            return 0.0
+        return self.settings.tilt_weight * tilt_loss(tilt, batch["road_tilt"], float(MAX_TILT))
 
     def _pair_recipe(self, batch: dict[str, Any]) -> dict[str, Any]:
         """Return ``batch`` with the settings' mirrored, motionless, recoloured and zoomed pairs (no draws at p = 0)."""

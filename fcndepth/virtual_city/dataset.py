@@ -23,6 +23,7 @@ from fcndepth.errors import ConfigError, DataError
 from fcndepth.io.flow_files import read_kitti_flow_png
 from fcndepth.io.kitti_text import calib_matrix, read_kitti_calib, read_poses
 from fcndepth.io.png import read_depth_png, read_rgb, read_uint8_png
+from fcndepth.models.vertical import road_tilt_from_pose
 from fcndepth.virtual_city.instances import read_instance_png
 from fcndepth.virtual_city.writer import frame_file
 
@@ -201,6 +202,8 @@ class VirtualCityDataset(Dataset):
             "valid": valid_t,
             "K": torch.from_numpy(K2.astype(np.float32)),
             "T_prev_from_t": torch.from_numpy(T_prev_from_t.astype(np.float32)),
+            # The camera's roll and pitch over the road, for a vertical world's tilt head (trainer.tilt_weight).
+            "road_tilt": road_tilt_from_pose(torch.from_numpy(poses[i])).float(),
         })
         if "flow" in fields:
             flow_t = t(arrays["flow"][sl]).permute(2, 0, 1)

@@ -33,7 +33,7 @@ from fcndepth.virtual_city.writer import COMPLETE, CONFIG, check_sequence, seque
 
 log = logging.getLogger(__name__)
 
-PROVIDES = frozenset({"flow_gt", "flow_valid", "T_prev_from_t", "class_id", "instance_id"})
+PROVIDES = frozenset({"flow_gt", "flow_valid", "T_prev_from_t", "class_id", "instance_id", "road_tilt"})
 
 
 def render_one(cfg_dict: dict, split: str, index: int, folder: str, device: str) -> int:

@@ -28,6 +28,7 @@ CONTRACT = {
     "T_prev_from_t": ((4, 4), torch.float32), "flow_gt": ((2, 32, 96), torch.float32),
     "flow_valid": ((1, 32, 96), torch.bool), "class_id": ((1, 32, 96), torch.int64), "has_prev": ((), torch.bool),
     "instance_id": ((1, 32, 96), torch.int64),
+    "road_tilt": ((2,), torch.float32),
 }
 
 
@@ -92,7 +93,8 @@ class TestContract:
 
     def test_source_attributes(self, prepared):
         assert prepared.splits == ("train", "val")
-        assert prepared.provides == frozenset({"flow_gt", "flow_valid", "T_prev_from_t", "class_id", "instance_id"})
+        assert prepared.provides == frozenset({"flow_gt", "flow_valid", "T_prev_from_t", "class_id", "instance_id",
+                                               "road_tilt"})
         assert (prepared.height, prepared.width, prepared.max_depth_m) == (32, 96, 200.0)
         assert prepared.generator.key() in prepared.describe()
         assert prepared.folder.parent == prepared.root and (prepared.folder / COMPLETE).is_file()
