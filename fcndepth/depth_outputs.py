@@ -95,29 +95,35 @@ def colour_bar(width: int, norm: Normalize, cmap: str, height: int = 28) -> np.n
     return np.asarray(canvas)
 
 
-def contact_sheet(rows: Sequence[tuple[np.ndarray, np.ndarray, str]], legend: np.ndarray | None = None) -> np.ndarray:
-    """Return one (H, W, 3) uint8 picture: per frame, its RGB and its depth picture side by side, a label above.
+def contact_sheet(rows: Sequence[tuple], legend: np.ndarray | None = None) -> np.ndarray:
+    """Return one (H, W, 3) uint8 picture: per frame, its pictures side by side (RGB, depth, ...), a label above.
 
     Args:
-        rows: ``(rgb, depth_colour, label)`` per frame, both (h, w, 3) uint8 of one size for all frames.
+        rows: ``(rgb, depth_colour, label)`` per frame, or more pictures before the label (``task=predict`` adds
+            the ground mask of a vertical-world network); all (h, w, 3) uint8 of one size, the same count per frame.
         legend: an (l, W', 3) uint8 strip drawn at the bottom (e.g. :func:`colour_bar`), or None.
 
     Raises:
-        ShapeError: if ``rows`` is empty or the pictures differ in size.
+        ShapeError: if ``rows`` is empty, the pictures differ in size, or the frames in their number of pictures.
     """
     if not rows:
         raise ShapeError("contact sheet: no frames to draw")
     h, w = rows[0][0].shape[:2]
+    n_panels = len(rows[0]) - 1
     label_h = 12
-    sheet_w = 2 * w + SHEET_GAP_PX
+    sheet_w = n_panels * w + (n_panels - 1) * SHEET_GAP_PX
     blocks = []
-    for rgb, colour, label in rows:
-        if rgb.shape != (h, w, 3) or colour.shape != (h, w, 3):
-            raise ShapeError(f"contact sheet: pictures must all be ({h}, {w}, 3), got {rgb.shape} and {colour.shape}")
+    for *panels, label in rows:
+        if len(panels) != n_panels or any(p.shape != (h, w, 3) for p in panels):
+            raise ShapeError(f"contact sheet: every frame needs {n_panels} pictures of ({h}, {w}, 3), got "
+                             f"{[p.shape for p in panels]}")
         strip = Image.new("RGB", (sheet_w, label_h), (255, 255, 255))
         ImageDraw.Draw(strip).text((2, 0), label, fill=(0, 0, 0))
         gap = np.full((h, SHEET_GAP_PX, 3), 255, np.uint8)
-        blocks += [np.asarray(strip), np.concatenate([rgb, gap, colour], axis=1),
+        side_by_side = [panels[0]]
+        for panel in panels[1:]:
+            side_by_side += [gap, panel]
+        blocks += [np.asarray(strip), np.concatenate(side_by_side, axis=1),
                    np.full((SHEET_GAP_PX, sheet_w, 3), 255, np.uint8)]
     if legend is not None:
         padded = np.full((legend.shape[0], sheet_w, 3), 255, np.uint8)

@@ -61,7 +61,7 @@ def predict_frames(ctx: PredictContext, opts: PredictOptions, loader: Any, stems
     """Predict and write every frame; return ``(CSV rows, object rows, preview sheet, model seconds)``."""
     rows: list[dict[str, Any]] = []
     objects: list[dict[str, Any]] = []
-    sheet: list[tuple[np.ndarray, np.ndarray, str]] = []
+    sheet: list[tuple] = []
     scale = view_scale(ctx.run_hw[1], opts.view_scale)
     legend = colour_bar(2 * ctx.run_hw[1] * scale + PANEL_GAP_PX, ctx.norm, ctx.cmap)
     t_model = 0.0
@@ -103,7 +103,9 @@ def predict_frames(ctx: PredictContext, opts: PredictOptions, loader: Any, stems
                     video.write(view)
             rows.append(row)
             if len(sheet) < opts.preview_frames:
-                sheet.append((rgb, outline_window(colour, ctx.region), _label(row)))
+                # A vertical-world network's ground mask as a third picture: white free space, black obstacles.
+                mask = () if free is None else (np.repeat(ground_picture(free)[..., None], 3, axis=2),)
+                sheet.append((rgb, outline_window(colour, ctx.region), *mask, _label(row)))
     return rows, objects, sheet, t_model
 
 
@@ -130,10 +132,15 @@ def _write_frame(out: Path, stem: str, frame_name: str, index: int, has_prev: bo
             "color_png": color_png.as_posix()}
 
 
+def ground_picture(free: np.ndarray) -> np.ndarray:
+    """Return the (H, W) uint8 picture of a ground probability map: 255 × p, rounded."""
+    return np.rint(np.clip(free, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
 def _write_ground(out: Path, stem: str, free: np.ndarray) -> dict[str, Any]:
     """Write one frame's ground mask (255 × the probability of taking the prior); return its CSV columns."""
     ground_png = Path("ground") / f"{stem}.png"
-    write_uint8_png(out / ground_png, np.rint(np.clip(free, 0.0, 1.0) * 255.0).astype(np.uint8))
+    write_uint8_png(out / ground_png, ground_picture(free))
     return {"ground_fraction": float(np.mean(free > 0.5)), "ground_png": ground_png.as_posix()}
 
 

@@ -57,5 +57,6 @@ ema_decay: null
 # (fcndepth.models.vertical; docs/models.md); the other networks have no ground mask and ignore it.
 ground_weight: 1.0
 # Weight of the road tilt's loss against the camera's true roll and pitch, for networks with model.vertical_tilt
-# (fcndepth.models.vertical.tilt_loss); data without the truth (road_tilt) leaves the tilt to the depth loss.
-tilt_weight: 1.0
+# (fcndepth.models.vertical.tilt_loss). 0: the tilt learns from the depth loss alone (at 1.0 the main job's head
+# learnt the mean tilt and lost real delta1, docs/training.md); data without the truth (road_tilt) has no term.
+tilt_weight: 0.0

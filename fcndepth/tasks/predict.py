@@ -11,7 +11,8 @@ Writes into the run folder (``fcndepth.tasks.output_dir``):
 - ``predict.mp4``: those views as a video at ``task.fps`` (:mod:`fcndepth.video`);
 - ``predictions.csv``: per frame min / median / max depth, the nearest obstacle distance in the lower-central
   window (:class:`fcndepth.eval.obstacles.ObstacleRegion`) and per sector; ``objects.csv`` on labelled frames;
-- ``preview.png``: RGB and depth side by side for the first frames, with the obstacle window and a colour bar;
+- ``preview.png``: RGB and depth side by side for the first frames (and the ground mask, for a vertical world),
+  with the obstacle window and a colour bar;
 - ``predict.json``: checkpoint, data, split, resolutions, flow, precision, settings, timing.
 
 Nothing is written until every frame has been read and the output names are known to be distinct, and a folder

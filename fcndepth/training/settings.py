@@ -104,7 +104,7 @@ class TrainerSettings:
     tensorboard: bool = False
     ema_decay: float | None = None
     ground_weight: float = 1.0
-    tilt_weight: float = 1.0
+    tilt_weight: float = 0.0
 
     def __post_init__(self) -> None:
         self.lr_milestones = tuple(float(m) for m in self.lr_milestones)

@@ -136,6 +136,13 @@ class TestDepthPictures:
         assert (sheet[12:22, :20] == 0).all() and (sheet[12:22, 24:] == 255).all()
         with pytest.raises(ShapeError, match="no frames"):
             contact_sheet([])
+        # A third picture (the ground mask) goes right of the depth, after another gap.
+        three = contact_sheet([(rgb, rgb, rgb + 200, "a")])
+        assert three.shape == (12 + 10 + 4, 68, 3)
+        assert (three[12:22, 48:] == 200).all() and (three[12:22, 44:48] == 255).all()
+        assert (three[12:22, :44] != 200).all()
+        with pytest.raises(ShapeError, match="every frame needs 3 pictures"):
+            contact_sheet([(rgb, rgb, rgb, "a"), (rgb, rgb, "b")])
 
 
 class TestTaskHelpers:

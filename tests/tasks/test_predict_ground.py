@@ -55,6 +55,11 @@ def test_ground_mask_is_the_last_layers_logit(compose_cfg, tmp_path):
         assert float(row["ground_fraction"]) == np.mean(expected > 0.5)
         spread.append(int(mask.max()) - int(mask.min()))
     assert min(spread) > 50  # the test has a mask to read, not a constant
+    # preview.png shows it right of the depth: RGB | depth | mask, 4 px apart, a 12 px label above each frame.
+    preview = np.rint(read_rgb(out / "preview.png") * 255).astype(int)
+    first = read_uint8_png(out / rows[0]["ground_png"])
+    assert preview.shape[1] == 3 * 64 + 2 * 4
+    assert np.array_equal(preview[12:44, 136:, 0], first) and np.array_equal(preview[12:44, 136:, 2], first)
     # The head keeps nothing once predict is done (the logit is recorded only inside it).
     assert all(m.last_ground_logit is None and not m.record for m in [model.vertical])
 
