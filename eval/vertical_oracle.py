@@ -91,15 +91,63 @@ def score_frames(frames, thresholds=(0.2, 0.3, 0.5), camera_height_m: float = 1.
     return {name: {k: float(np.mean([r[k] for r in rs])) for k in METRICS} for name, rs in rows.items()}
 
 
+def score_virtual_city(items, camera_height_m: float = 1.65, max_depth_m: float = 80.0) -> dict[str, dict[str, float]]:
+    """Return the mean :data:`METRICS` over virtual-city items (``class_id``, ``K``, ``road_tilt``, depth truth) of
+    the level road and of the road tilted by each item's ``road_tilt`` (the camera's true roll and pitch), alone and
+    under the vertical world with the rendered ground mask (:func:`fcndepth.models.vertical.ground_target`): what
+    the representation can reach on the city, with and without knowing the camera's tilt (no crop)."""
+    from fcndepth.models.camera import tilted_road_depth
+    from fcndepth.models.vertical import ground_target
+
+    rows: dict[str, list[dict[str, float]]] = {}
+    for item in items:
+        h, w = item["depth"].shape[-2:]
+        K = item["K"][None].float()
+        p = ground_target(item["class_id"].view(1, 1, h, w)).double()
+        roads = {"level road": street_depth(K, 1, h, w, camera_height_m, max_depth_m, 0.0, torch.device("cpu")),
+                 "road tilted by the true pose": tilted_road_depth(K, item["road_tilt"][None], h, w, camera_height_m,
+                                                                   max_depth_m)}
+        depth = item["depth"][0].double().numpy()
+        valid = item["valid"][0].numpy() & (depth < max_depth_m)
+        for name, road in roads.items():
+            world = vertical_world_log_depth(p, torch.log(road.double())).exp()
+            for label, pred in ((name, road), (f"vertical world, rendered mask, {name}", world)):
+                rows.setdefault(label, []).append(frame_metrics(pred[0, 0].double().numpy(), depth, valid, "none",
+                                                                max_depth_m))
+    return {name: {k: float(np.mean([r[k] for r in rs])) for k in METRICS} for name, rs in rows.items()}
+
+
+def _print_table(title: str, result: dict[str, dict[str, float]]) -> None:
+    print(title)
+    print("| predictor | δ<1.25 | abs_rel | RMSE (m) | si_log |\n|---|---|---|---|---|")
+    for name, m in result.items():
+        print(f"| {name} | {m['delta1']:.3f} | {m['abs_rel']:.3f} | {m['rmse']:.2f} | {m['si_log']:.3f} |")
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Print the table for the frames of a KITTI object-layout folder."""
+    """Print the table for the frames of a KITTI object-layout folder, or for a virtual-city split."""
     from PIL import Image
 
     from fcndepth.data.kitti_object import KittiObjectSource, read_object_calibration
 
     parser = argparse.ArgumentParser(prog="python -m eval.vertical_oracle", description=__doc__.split("\n")[0])
     parser.add_argument("--root", default="../shared/data/kitti_object", help="a KITTI object-layout folder")
+    parser.add_argument("--virtual-city", action="store_true",
+                        help="score a virtual-city split instead (the main job's car set by default)")
+    parser.add_argument("--city-root", default="data/virtual_city", help="the virtual-city data folder")
+    parser.add_argument("--train", type=int, default=50, help="training sequences of the set (its key)")
+    parser.add_argument("--residential-fraction", type=float, default=0.0, help="data.residential_fraction of the set")
+    parser.add_argument("--split", default="test")
     args = parser.parse_args(argv)
+    if args.virtual_city:
+        from fcndepth.virtual_city.source import VirtualCitySource
+
+        city = VirtualCitySource(root=args.city_root, sequences={"train": args.train, "val": 2, "test": 4},
+                                 drone_fraction=0.0, residential_fraction=args.residential_fraction)
+        dataset = city.dataset(args.split)
+        _print_table(f"{city.describe()}, split {args.split}: depth <= 80 m, no crop, no scaling, mean over frames",
+                     score_virtual_city(dataset[i] for i in range(len(dataset))))
+        return
     source = KittiObjectSource(args.root)
 
     def frames():
@@ -111,11 +159,8 @@ def main(argv: list[str] | None = None) -> None:
             depth, valid = source.ground_truth(stem, calib)
             yield depth, valid & (depth < 80.0), calib.K
 
-    result = score_frames(frames())
-    print(f"{source.describe()}: depth 1e-3-80 m, Garg crop, no scaling, mean over frames")
-    print("| predictor | δ<1.25 | abs_rel | RMSE (m) | si_log |\n|---|---|---|---|---|")
-    for name, m in result.items():
-        print(f"| {name} | {m['delta1']:.3f} | {m['abs_rel']:.3f} | {m['rmse']:.2f} | {m['si_log']:.3f} |")
+    _print_table(f"{source.describe()}: depth 1e-3-80 m, Garg crop, no scaling, mean over frames",
+                 score_frames(frames()))
 
 
 if __name__ == "__main__":

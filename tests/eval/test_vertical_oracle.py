@@ -77,3 +77,30 @@ def test_bad_input_names_the_shapes():
         lidar_ground_mask(np.zeros((4, 5)), np.zeros((4, 6), bool), K)
     with pytest.raises(ShapeError, match="no valid pixel"):
         lidar_ground_mask(np.zeros((4, 5)), np.zeros((4, 5), bool), K)
+
+
+def test_virtual_city_oracle_knows_the_tilt_only_with_the_pose():
+    import torch
+
+    from eval.vertical_oracle import score_virtual_city
+    from fcndepth.virtual_city import classes as C
+
+    b = 0.04  # the camera looks down by atan(0.04): the road comes nearer than the level road's
+    rows = np.arange(H, dtype=np.float64)[:, None].repeat(W, 1)
+    ray = ((rows - K[1, 2]) / K[1, 1] + b) / np.sqrt(1 + b * b)  # float64, by hand: n . ray for n = (0, 1, b)
+    with np.errstate(divide="ignore"):
+        road = np.where(ray > 0, CAM_H / ray, np.inf)
+    wall = np.zeros((H, W), bool)
+    wall[:, 20:30] = road[:, 20:30] >= 6.0
+    depth = np.where(wall, 6.0, road)
+    classes = np.where(wall, C.BUILDING, np.where(np.isfinite(road), C.ROAD, C.SKY))
+    item = {"depth": torch.from_numpy(np.where(np.isfinite(depth), depth, 200.0))[None].float(),
+            "valid": torch.from_numpy(np.isfinite(depth) & (depth < 200.0))[None],
+            "K": torch.from_numpy(K).float(), "road_tilt": torch.tensor([0.0, b]),
+            "class_id": torch.from_numpy(classes)[None].long()}
+    result = score_virtual_city([item], camera_height_m=CAM_H)
+    tilted = result["vertical world, rendered mask, road tilted by the true pose"]
+    level = result["vertical world, rendered mask, level road"]
+    assert tilted["delta1"] == pytest.approx(1.0) and tilted["abs_rel"] < 0.03
+    assert level["delta1"] < 0.9 and level["abs_rel"] > 3 * tilted["abs_rel"]
+    assert result["road tilted by the true pose"]["delta1"] > result["level road"]["delta1"]
