@@ -24,7 +24,7 @@ from scipy import ndimage
 
 from eval.formulas import error_sums, metrics_from_sums
 from fcndepth.errors import ShapeError
-from fcndepth.models.camera import street_depth
+from fcndepth.models.camera import street_depth, tilted_road_depth
 from fcndepth.models.vertical import vertical_world_log_depth
 
 METRICS = ("delta1", "abs_rel", "rmse", "si_log")
@@ -52,6 +52,33 @@ def lidar_ground_mask(depth: np.ndarray, valid: np.ndarray, K: np.ndarray, camer
     mask = ground[iy, ix]
     mask[: int(np.flatnonzero(valid.any(axis=1))[0])] = False
     return mask
+
+
+def fit_road_tilt(depth: np.ndarray, valid: np.ndarray, K: np.ndarray, camera_height_m: float = 1.65,
+                  near_m: float = 4.0, far_m: float = 30.0, half_width_m: float = 6.0) -> tuple[float, float]:
+    """Return the tilt ``(a, b)`` of the road plane fitted to a LiDAR depth map (``a x + y + b z = h`` in camera
+    coordinates, y down; the tilt of :func:`fcndepth.models.camera.tilted_road_depth`).
+
+    The points ``near_m``-``far_m`` ahead, within ``half_width_m`` of the optical axis and within 0.35 m of the
+    level road are fitted by least squares, three times, each time keeping the points within 8 cm of the last fit.
+
+    Raises:
+        ShapeError: if fewer than 50 points qualify.
+    """
+    depth, valid = np.asarray(depth, np.float64), np.asarray(valid, bool)
+    v, u = np.nonzero(valid)
+    z = depth[v, u]
+    x, y = z * (u - K[0, 2]) / K[0, 0], z * (v - K[1, 2]) / K[1, 1]
+    keep = (z > near_m) & (z < far_m) & (np.abs(x) < half_width_m) & (np.abs(y - camera_height_m) < 0.35)
+    x, y, z = x[keep], y[keep], z[keep]
+    if len(z) < 50:
+        raise ShapeError(f"fit_road_tilt: {len(z)} road points {near_m:g}-{far_m:g} m ahead, expected at least 50")
+    for _ in range(3):
+        A = np.stack([np.ones_like(x), -x, -z], axis=1)
+        coef = np.linalg.lstsq(A, y, rcond=None)[0]
+        close = np.abs(y - A @ coef) < 0.08
+        x, y, z = x[close], y[close], z[close]
+    return float(coef[1]), float(coef[2])
 
 
 def vertical_world_depth(ground: np.ndarray, K: np.ndarray, camera_height_m: float = 1.65,
@@ -84,10 +111,20 @@ def score_frames(frames, thresholds=(0.2, 0.3, 0.5), camera_height_m: float = 1.
         road = street_depth(torch.from_numpy(np.asarray(K, np.float32))[None], 1, h, w, camera_height_m, 80.0, 0.0,
                             torch.device("cpu"))[0, 0].double().numpy()
         rows.setdefault("flat road", []).append(frame_metrics(road, depth, valid))
+        tilted = tilted_road_depth(torch.from_numpy(np.asarray(K, np.float32))[None],
+                                   torch.tensor([fit_road_tilt(depth, valid, K, camera_height_m)]), h, w,
+                                   camera_height_m, 80.0)[0, 0].double()
+        rows.setdefault("flat road tilted to the LiDAR's road plane", []).append(
+            frame_metrics(tilted.numpy(), depth, valid))
         for thr in thresholds:
             mask = lidar_ground_mask(depth, valid, K, camera_height_m, thr)
             pred = vertical_world_depth(mask, K, camera_height_m)
             rows.setdefault(f"vertical world, LiDAR ground < {thr:g} m", []).append(frame_metrics(pred, depth, valid))
+            if thr == 0.3:
+                on_tilt = vertical_world_log_depth(torch.from_numpy(mask.astype(np.float64))[None, None],
+                                                   torch.log(tilted)[None, None]).exp()[0, 0].numpy()
+                rows.setdefault("vertical world, LiDAR ground < 0.3 m, road tilted to the LiDAR's plane", []).append(
+                    frame_metrics(on_tilt, depth, valid))
     return {name: {k: float(np.mean([r[k] for r in rs])) for k in METRICS} for name, rs in rows.items()}
 
 
@@ -96,7 +133,6 @@ def score_virtual_city(items, camera_height_m: float = 1.65, max_depth_m: float 
     the level road and of the road tilted by each item's ``road_tilt`` (the camera's true roll and pitch), alone and
     under the vertical world with the rendered ground mask (:func:`fcndepth.models.vertical.ground_target`): what
     the representation can reach on the city, with and without knowing the camera's tilt (no crop)."""
-    from fcndepth.models.camera import tilted_road_depth
     from fcndepth.models.vertical import ground_target
 
     rows: dict[str, list[dict[str, float]]] = {}

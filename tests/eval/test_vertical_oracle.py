@@ -104,3 +104,24 @@ def test_virtual_city_oracle_knows_the_tilt_only_with_the_pose():
     assert tilted["delta1"] == pytest.approx(1.0) and tilted["abs_rel"] < 0.03
     assert level["delta1"] < 0.9 and level["abs_rel"] > 3 * tilted["abs_rel"]
     assert result["road tilted by the true pose"]["delta1"] > result["level road"]["delta1"]
+
+
+def test_fit_road_tilt_recovers_a_tilted_plane_from_scattered_points():
+    from eval.vertical_oracle import fit_road_tilt
+
+    a, b = 0.02, -0.015
+    k = np.array([[300.0, 0.0, 200.0], [0.0, 300.0, 60.0], [0.0, 0.0, 1.0]])
+    h, w = 120, 400
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    ray = (a * (u - k[0, 2]) / k[0, 0] + (v - k[1, 2]) / k[1, 1] + b) / np.sqrt(1 + a * a + b * b)
+    with np.errstate(divide="ignore"):
+        depth = np.where(ray > 0, CAM_H / ray, 0.0)  # camera z where each pixel's ray meets the plane
+    rng = np.random.default_rng(0)
+    valid = (depth > 0) & (rng.random((h, w)) < 0.3)
+    # A tenth of the points pulled 10 % nearer along their rays (about 0.17 m above the road): refitted away.
+    clutter = valid & (rng.random((h, w)) < 0.1)
+    noisy = np.where(clutter, depth * 0.9, depth)
+    got = fit_road_tilt(noisy, valid, k, CAM_H)
+    assert got == pytest.approx((a, b), abs=2e-3)
+    with pytest.raises(ShapeError, match="road points"):
+        fit_road_tilt(depth, np.zeros((h, w), bool), k, CAM_H)
