@@ -38,8 +38,6 @@ from fcndepth.models.vertical import INITIAL_GROUND_LOGIT, VerticalWorld
 
 # The largest tilt of the road the head can give (each of its two components): 0.1 is 5.7 degrees of pitch or roll.
 MAX_TILT = 0.1
-# Row bands of the bottleneck the tilt head reads (8: one per bottleneck row at the main job's 128 rows).
-TILT_ROWS = 8
 
 
 class DepthFCN(Encoder):
@@ -87,8 +85,7 @@ class DepthFCN(Encoder):
         vertical_residual: with ``vertical_world``, add the residual score to the vertical world's; False leaves
             depth to the ground mask and the geometry alone.
         vertical_tilt: with ``vertical_world``, tilt its road by the camera's roll and pitch as the network reads
-            them: a linear layer on the bottleneck's row profile (its mean over columns in :data:`TILT_ROWS` bands)
-            gives the road's tilt
+            them: a linear layer on the mean of the bottleneck features gives the road's tilt
             (:func:`fcndepth.models.camera.tilted_road_depth`, at most :data:`MAX_TILT` each way, zero, the level
             road, at initialisation). False: the road is level, as a KITTI camera's nearly is.
 
@@ -165,13 +162,10 @@ class DepthFCN(Encoder):
         # The road's tilt (roll and pitch of the camera over it) from the bottleneck's mean, zero at initialisation.
         self.vertical_tilt, self.max_tilt = bool(vertical_tilt), MAX_TILT
         self.last_tilt: torch.Tensor | None = None
-        # A row profile of the bottleneck (its mean over columns in TILT_ROWS bands): the horizon's row is where the
-        # tilt shows, and a mean over the whole image would lose it.
-        self.tilt = nn.Sequential(nn.AdaptiveAvgPool2d((TILT_ROWS, 1)), nn.Flatten(),
-                                  nn.Linear(self.widths[4] * TILT_ROWS, 2)) if self.vertical_tilt else nn.Identity()
-        if isinstance(self.tilt, nn.Sequential):
-            nn.init.zeros_(self.tilt[2].weight)
-            nn.init.zeros_(self.tilt[2].bias)
+        self.tilt = nn.Linear(self.widths[4], 2) if self.vertical_tilt else nn.Identity()
+        if isinstance(self.tilt, nn.Linear):
+            nn.init.zeros_(self.tilt.weight)
+            nn.init.zeros_(self.tilt.bias)
         self.head = LogDepthHead(self.min_depth_m, self.max_depth_m)
         # Zero bias and small weights in the last layer: the untrained net predicts about the geometric
         # mean of the range everywhere instead of saturating the sigmoid at one end (the flat road with a
@@ -204,7 +198,7 @@ class DepthFCN(Encoder):
             u2 = torch.cat([u2, f2], dim=1)
         score = self.up3(u2)
         if self.vertical_tilt:
-            tilt = self.max_tilt * torch.tanh(self.tilt(f5.float()))
+            tilt = self.max_tilt * torch.tanh(self.tilt(f5.float().mean(dim=(2, 3))))
             if self.training and not torch.jit.is_scripting():
                 self.last_tilt = tilt  # for the trainer's tilt term (fcndepth.models.vertical.pop_tilt)
             score = self.vertical(score, K, tilt)

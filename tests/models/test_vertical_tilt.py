@@ -79,7 +79,7 @@ class TestTiltHead:
         tilted = DepthFCN(**SMALL, vertical_tilt=True)
         level = DepthFCN(**SMALL)
         level.load_state_dict({k: v for k, v in tilted.state_dict().items() if not k.startswith("tilt.")})
-        assert {k for k in tilted.state_dict() if k.startswith("tilt.")} == {"tilt.2.weight", "tilt.2.bias"}
+        assert {k for k in tilted.state_dict() if k.startswith("tilt.")} == {"tilt.weight", "tilt.bias"}
         assert not any(k.startswith("tilt.") for k in level.state_dict())
         x = torch.rand(2, 5, 32, 64)
         Ks = K.expand(2, 3, 3)
@@ -89,7 +89,7 @@ class TestTiltHead:
         torch.manual_seed(1)
         net = DepthFCN(**SMALL, vertical_tilt=True).eval()
         with torch.no_grad():
-            net.tilt[2].bias.fill_(50.0)  # saturates: the road tilts by MAX_TILT on both components
+            net.tilt.bias.fill_(50.0)  # saturates: the road tilts by MAX_TILT on both components
         x = torch.rand(1, 5, 32, 64)
         K32 = torch.tensor([[[40.0, 0.0, 31.5], [0.0, 40.0, 15.5], [0.0, 0.0, 1.0]]])
         got = net(x, K32)
@@ -159,7 +159,7 @@ class TestTiltLoss:
         torch.manual_seed(0)
         model = DepthFCN(**{**SMALL, "inputs": "image+flow"}, vertical_tilt=True)
         with torch.no_grad():
-            model.tilt[2].weight.normal_(std=0.5)  # a tilt that varies with the input
+            model.tilt.weight.normal_(std=0.5)  # a tilt that varies with the input
         trainer = Trainer(model=model, loss_fn=LogRMSELoss(0.5, 200.0),
                           settings=TrainerSettings(epochs=1, batch_size=2, optimizer="adam", lr=1e-3, precision="fp32",
                                                    progress=False, ground_weight=0.0, tilt_weight=3.0),
