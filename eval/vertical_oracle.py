@@ -25,7 +25,7 @@ from scipy import ndimage
 from eval.formulas import error_sums, metrics_from_sums
 from fcndepth.errors import ShapeError
 from fcndepth.models.camera import street_depth, tilted_road_depth
-from fcndepth.models.vertical import vertical_world_log_depth
+from fcndepth.models.vertical import ground_target, vertical_world_log_depth
 
 METRICS = ("delta1", "abs_rel", "rmse", "si_log")
 
@@ -108,11 +108,10 @@ def score_frames(frames, thresholds=(0.2, 0.3, 0.5), camera_height_m: float = 1.
     rows: dict[str, list[dict[str, float]]] = {}
     for depth, valid, K in frames:
         h, w = depth.shape
-        road = street_depth(torch.from_numpy(np.asarray(K, np.float32))[None], 1, h, w, camera_height_m, 80.0, 0.0,
-                            torch.device("cpu"))[0, 0].double().numpy()
+        Kt = torch.from_numpy(np.asarray(K, np.float32))[None]
+        road = street_depth(Kt, 1, h, w, camera_height_m, 80.0, 0.0, torch.device("cpu"))[0, 0].double().numpy()
         rows.setdefault("flat road", []).append(frame_metrics(road, depth, valid))
-        tilted = tilted_road_depth(torch.from_numpy(np.asarray(K, np.float32))[None],
-                                   torch.tensor([fit_road_tilt(depth, valid, K, camera_height_m)]), h, w,
+        tilted = tilted_road_depth(Kt, torch.tensor([fit_road_tilt(depth, valid, K, camera_height_m)]), h, w,
                                    camera_height_m, 80.0)[0, 0].double()
         rows.setdefault("flat road tilted to the LiDAR's road plane", []).append(
             frame_metrics(tilted.numpy(), depth, valid))
@@ -133,8 +132,6 @@ def score_virtual_city(items, camera_height_m: float = 1.65, max_depth_m: float 
     the level road and of the road tilted by each item's ``road_tilt`` (the camera's true roll and pitch), alone and
     under the vertical world with the rendered ground mask (:func:`fcndepth.models.vertical.ground_target`): what
     the representation can reach on the city, with and without knowing the camera's tilt (no crop)."""
-    from fcndepth.models.vertical import ground_target
-
     rows: dict[str, list[dict[str, float]]] = {}
     for item in items:
         h, w = item["depth"].shape[-2:]

@@ -61,6 +61,7 @@ META_KEYS = (
 # the number of loader workers, the resume and overwrite switches) may differ between a run and its resumption.
 HASHED_SECTIONS = ("model", "data", "flow", "flow_input", "loss", "augment", "trainer", "seed")
 UNHASHED_TRAINER_KEYS = ("resume", "overwrite", "num_workers", "progress", "checkpoint_every_steps")
+# fcndepth.virtual_city.config.RESIDENTIAL_KEYS, kept here so that this module does not import the renderer.
 RESIDENTIAL_DATA_KEYS = ("residential_fraction", "residential")
 UNHASHED_DATA_KEYS = ("root", "cache_dir", "data_dir", "workers", "num_workers", "device", "auto_prepare")
 # Options added after runs were trained without them, with the value that changes nothing: a key holding it is

@@ -85,7 +85,7 @@ def predict_frames(ctx: PredictContext, opts: PredictOptions, loader: Any, stems
             index, stem, name = len(rows), stems[len(rows)], str(name)
             shown = _obstacles(ctx, depth, K, truth, name)
             colour = colorize_depth(depth, ctx.norm, ctx.cmap)
-            rgb = np.rint(np.clip(image, 0.0, 1.0) * 255.0).astype(np.uint8)
+            rgb = to_uint8(image)
             row = _write_frame(out, stem, name, index, bool(prev), depth, K, colour, ctx.region)
             if free is not None:
                 row.update(_write_ground(out, stem, free))
@@ -104,7 +104,7 @@ def predict_frames(ctx: PredictContext, opts: PredictOptions, loader: Any, stems
             rows.append(row)
             if len(sheet) < opts.preview_frames:
                 # A vertical-world network's ground mask as a third picture: white free space, black obstacles.
-                mask = () if free is None else (np.repeat(ground_picture(free)[..., None], 3, axis=2),)
+                mask = () if free is None else (np.repeat(to_uint8(free)[..., None], 3, axis=2),)
                 sheet.append((rgb, outline_window(colour, ctx.region), *mask, _label(row)))
     return rows, objects, sheet, t_model
 
@@ -132,15 +132,15 @@ def _write_frame(out: Path, stem: str, frame_name: str, index: int, has_prev: bo
             "color_png": color_png.as_posix()}
 
 
-def ground_picture(free: np.ndarray) -> np.ndarray:
-    """Return the (H, W) uint8 picture of a ground probability map: 255 × p, rounded."""
-    return np.rint(np.clip(free, 0.0, 1.0) * 255.0).astype(np.uint8)
+def to_uint8(values: np.ndarray) -> np.ndarray:
+    """Return values in [0, 1] (an RGB frame, a ground probability map) as 8-bit levels: 255 × value, rounded."""
+    return np.rint(np.clip(values, 0.0, 1.0) * 255.0).astype(np.uint8)
 
 
 def _write_ground(out: Path, stem: str, free: np.ndarray) -> dict[str, Any]:
     """Write one frame's ground mask (255 × the probability of taking the prior); return its CSV columns."""
     ground_png = Path("ground") / f"{stem}.png"
-    write_uint8_png(out / ground_png, ground_picture(free))
+    write_uint8_png(out / ground_png, to_uint8(free))
     return {"ground_fraction": float(np.mean(free > 0.5)), "ground_png": ground_png.as_posix()}
 
 

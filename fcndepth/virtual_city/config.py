@@ -20,8 +20,9 @@ RENDERER_VERSION = 3
 # World options added after sets were rendered without them, with the value that changes nothing: left out of
 # the hash at that value, so those sets keep their folder name.
 NEUTRAL_WORLD = {"closed_street_fraction": 0.0, "approach_fraction": 0.0}
-# Generator options added later in the same way: left out of the hash while residential_fraction is 0.
-NEUTRAL_TOP = ("residential_fraction", "residential")
+# Generator options added later in the same way: left out of the dataset key, and of a run's config hash
+# (fcndepth.checkpoint.config_hash), while residential_fraction is 0.
+RESIDENTIAL_KEYS = ("residential_fraction", "residential")
 
 
 @dataclass
@@ -98,7 +99,7 @@ class GeneratorConfig:
         out = asdict(self)
         out["world"] = {k: v for k, v in out["world"].items() if k not in NEUTRAL_WORLD or v != NEUTRAL_WORLD[k]}
         if not self.residential_fraction:
-            for k in NEUTRAL_TOP:
+            for k in RESIDENTIAL_KEYS:
                 del out[k]
         out["renderer_version"] = RENDERER_VERSION
         return out
@@ -123,8 +124,7 @@ class GeneratorConfig:
         a sequence are those of a set without residential sequences)."""
         if not self.residential_fraction:
             return False
-        seq = np.random.SeedSequence([int(self.seed), zlib.crc32(split.encode()), int(index),
-                                      zlib.crc32(b"residential")])
+        seq = np.random.SeedSequence([*self.sequence_seed(split, index).entropy, zlib.crc32(b"residential")])
         return bool(np.random.default_rng(seq).random() < self.residential_fraction)
 
     def key(self) -> str:
