@@ -27,6 +27,9 @@ render_distance_m: 300.0
 fps: 10.0
 shadows: true
 shadow_texel_m: 0.4
+# Darken the ground's ambient (sky) light where objects standing on it hide the sky: the dark strip under a parked
+# car and along the foot of a wall (fcndepth/virtual_city/render.py: AmbientOcclusionMap; docs/virtual_city.md).
+ambient_occlusion: false
 # City generator (fcndepth/virtual_city/world.py: WorldConfig).
 world:
   size_m: 640.0
@@ -46,6 +49,8 @@ world:
   # little and hurt the image network (docs/training.md), so the default stays 0 (the older cities).
   closed_street_fraction: 0.0
   approach_fraction: 0.0
+  # Four wheels under every parked car's body (the road shows between them), drawn from the car's own size.
+  car_wheels: false
 # Share of sequences (drawn per sequence, from its own seed stream) whose city is a residential district: the
 # `world` options with `residential`'s on top. KITTI drives through such streets (houses, garages, fences close to
 # a narrow road) as well as through avenues; a city of them alone helps the courtyard and alley frames and hurts

@@ -19,10 +19,12 @@ from fcndepth.virtual_city.world import WorldConfig
 RENDERER_VERSION = 3
 # World options added after sets were rendered without them, with the value that changes nothing: left out of
 # the hash at that value, so those sets keep their folder name.
-NEUTRAL_WORLD = {"closed_street_fraction": 0.0, "approach_fraction": 0.0}
+NEUTRAL_WORLD = {"closed_street_fraction": 0.0, "approach_fraction": 0.0, "car_wheels": False}
 # Generator options added later in the same way: left out of the dataset key, and of a run's config hash
 # (fcndepth.checkpoint.config_hash), while residential_fraction is 0.
 RESIDENTIAL_KEYS = ("residential_fraction", "residential")
+# Renderer options added later, with the value that changes nothing: left out of the dataset key at that value.
+NEUTRAL_GENERATOR = {"ambient_occlusion": False}
 
 
 @dataclass
@@ -40,6 +42,8 @@ class GeneratorConfig:
         fps: frame rate of the sequences.
         shadows: cast shadows via a shadow map.
         shadow_texel_m: size of a shadow-map texel on the ground.
+        ambient_occlusion: darken the ground's ambient light where objects standing on it hide the sky (under
+            parked cars, along walls; :class:`~fcndepth.virtual_city.render.AmbientOcclusionMap`).
         world: the city generator's parameters (:class:`WorldConfig`).
         effects: image effects (:class:`EffectsConfig`).
         residential_fraction: share of sequences (drawn per sequence) whose city is a residential district: built
@@ -59,6 +63,7 @@ class GeneratorConfig:
     fps: float = 10.0
     shadows: bool = True
     shadow_texel_m: float = 0.4
+    ambient_occlusion: bool = False
     world: WorldConfig = field(default_factory=WorldConfig)
     effects: EffectsConfig = field(default_factory=EffectsConfig)
     residential_fraction: float = 0.0
@@ -100,6 +105,9 @@ class GeneratorConfig:
         out["world"] = {k: v for k, v in out["world"].items() if k not in NEUTRAL_WORLD or v != NEUTRAL_WORLD[k]}
         if not self.residential_fraction:
             for k in RESIDENTIAL_KEYS:
+                del out[k]
+        for k, neutral in NEUTRAL_GENERATOR.items():
+            if out[k] == neutral:
                 del out[k]
         out["renderer_version"] = RENDERER_VERSION
         return out

@@ -39,21 +39,42 @@ class _Road:
         return any(abs(along - c) < h + margin for c, h in self.crossings) or \
             any(lo - margin < along < hi + margin for lo, hi in self.closed)
 
+    def place(self, along: float, across: float, z: float, yaw: float) -> tuple[tuple[float, float, float], float]:
+        """Return the world centre and yaw of a primitive at (along, across, z) turned by ``yaw`` from the road."""
+        if self.along_y:
+            return (self.centre + across, along, z), np.pi / 2 + yaw
+        return (along, self.centre + across, z), yaw
+
     def box(self, prims: PrimitiveList, along, across, z, h_along, h_across, h_z, class_id, material, color,
             yaw: float = 0.0, param: float = 0.0) -> None:
-        if self.along_y:
-            prims.box((self.centre + across, along, z), (h_along, h_across, h_z), class_id, material, color,
-                      yaw=np.pi / 2 + yaw, param=param)
-        else:
-            prims.box((along, self.centre + across, z), (h_along, h_across, h_z), class_id, material, color,
-                      yaw=yaw, param=param)
+        center, world_yaw = self.place(along, across, z, yaw)
+        prims.box(center, (h_along, h_across, h_z), class_id, material, color, yaw=world_yaw, param=param)
+
+    def ellipsoid(self, prims: PrimitiveList, along, across, z, h_along, h_across, h_z, class_id, material, color,
+                  yaw: float = 0.0) -> None:
+        """Append an ellipsoid placed as :meth:`box` places a box."""
+        center, world_yaw = self.place(along, across, z, yaw)
+        prims.ellipsoid(center, (h_along, h_across, h_z), class_id, material, color, yaw=world_yaw)
+
+    def offset(self, yaw: float, u: float, v: float) -> tuple[float, float]:
+        """Return the (along, across) offset of the point (u, v) in the own axes of a primitive placed with ``yaw``
+        by :meth:`box` (on a road along y the box's yaw is turned by a quarter, which mirrors ``across``)."""
+        c, s = np.cos(yaw), np.sin(yaw)
+        along, across = c * u - s * v, s * u + c * v
+        return along, (-across if self.along_y else across)
 
     def xy(self, along: float, across: float) -> tuple[float, float]:
         return (self.centre + across, along) if self.along_y else (along, self.centre + across)
 
 
+# A parked car's wheels (car_wheels): radius, half width, and the axles' distance in from the body's ends.
+WHEEL_RADIUS_M, WHEEL_HALF_WIDTH_M, WHEEL_INSET_M = 0.32, 0.11, 0.85
+TYRE = np.full(3, 0.05)
+
+
 @one_instance
-def _car(prims: PrimitiveList, rng: np.random.Generator, road: _Road, along: float, across: float) -> None:
+def _car(prims: PrimitiveList, rng: np.random.Generator, road: _Road, along: float, across: float,
+         wheels: bool = False) -> None:
     length, width = rng.uniform(3.8, 4.8), rng.uniform(1.65, 1.9)
     body_h, cabin_h = rng.uniform(0.55, 0.8), rng.uniform(0.45, 0.65)
     clearance = 0.25
@@ -64,6 +85,12 @@ def _car(prims: PrimitiveList, rng: np.random.Generator, road: _Road, along: flo
     cabin_len = length * rng.uniform(0.45, 0.6)
     road.box(prims, along, across, clearance + body_h + cabin_h / 2, cabin_len / 2, width / 2 - 0.1, cabin_h / 2,
              C.CAR, GLASS, paint * 0.5, yaw=yaw)
+    if wheels:
+        for a in (-1.0, 1.0):
+            for b in (-1.0, 1.0):
+                du, dv = road.offset(yaw, a * (length / 2 - WHEEL_INSET_M), b * (width / 2 - WHEEL_HALF_WIDTH_M - 0.01))
+                road.ellipsoid(prims, along + du, across + dv, WHEEL_RADIUS_M, WHEEL_RADIUS_M, WHEEL_HALF_WIDTH_M,
+                               WHEEL_RADIUS_M, C.CAR, METAL, TYRE, yaw=yaw)
 
 
 @one_instance
@@ -139,7 +166,8 @@ def street_props(prims: PrimitiveList, rng: np.random.Generator, roads: RoadGrid
                 along = lo + rng.uniform(0, 6)
                 while along < hi:
                     if not road.near_crossing(along, 4.0) and rng.random() < cfg.parked_car_density:
-                        _car(prims, rng, road, along, side * (road.half - cfg.parking_width_m / 2 + 0.1))
+                        _car(prims, rng, road, along, side * (road.half - cfg.parking_width_m / 2 + 0.1),
+                             cfg.car_wheels)
                     along += rng.uniform(5.8, 7.5)
         # Street lights, alternating sides.
         along, side = lo + rng.uniform(0, 20), 1.0

@@ -3,11 +3,14 @@
 One call of :meth:`Renderer.render` returns the colour image and the exact geometry of a pinhole view:
 camera-z depth (inf on sky), spherical range, per-pixel class id and object instance id. Cast shadows come
 from a shadow map: for each texel of a grid on the ground plane, a ray towards the sun records the height of
-the highest occluder; a point is shadowed where its texel's occluder lies above it.
+the highest occluder; a point is shadowed where its texel's occluder lies above it. The ambient (sky) light of
+the ground can be occluded as well (:class:`AmbientOcclusionMap`, ``data.ambient_occlusion``): dark under a
+parked car and along the foot of a wall, as a real road is.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -24,9 +27,16 @@ from fcndepth.virtual_city.raycast import (
     surface_normals,
 )
 from fcndepth.virtual_city.shading import Lighting, ground_albedo, object_albedo, shade, sky_color
-from fcndepth.virtual_city.world import World
+from fcndepth.virtual_city.world import BOX, World
 
 MAX_PIXELS = 2048 * 4096
+# Primitives whose bottom is at most this high occlude the ground's ambient light (car bodies, walls, trunks);
+# higher ones (tree crowns, overpasses, signs) are left to the sun's shadow map.
+AO_MAX_BOTTOM_M = 0.6
+# A primitive's occlusion reaches this many times its height from its footprint, at most AO_MAX_REACH_M, and
+# fades to zero there.
+AO_REACH = 3.0
+AO_MAX_REACH_M = 15.0
 
 
 @dataclass
@@ -105,6 +115,82 @@ class ShadowMap:
         return ((h[0, 0, 0] - p[:, 2] - bias_m) / soft_m).clamp(0, 1)
 
 
+class AmbientOcclusionMap:
+    """The share of the sky's ambient light that the objects standing on the ground hide from it, on a grid.
+
+    For a ground point at distance ``d`` from the footprint of a box standing on the ground with top ``h``, the
+    hidden share of the cosine-weighted sky is that of an infinite wall, ``(1 - d / sqrt(d² + h²)) / 2`` (the view
+    factor of a strip), less the gap below a raised box (a car body ``c`` above the road: seen from the point
+    through its whole depth ``W``, ``(1 - (d + W) / sqrt((d + W)² + c²)) / 2``), times the share of the half
+    sky that the footprint spans in azimuth from the point (``(2/π) atan(L / 2d)`` facing the middle of an edge
+    of length ``L``). Under a raised box, at
+    ``e`` inside its nearest edge, the sky shows only through the gap: ``1 - c² / (c² + e²) / 2`` is hidden (0.5
+    at the edge, nearly all under a car's middle). Overlapping objects take the larger share, and each one's
+    reaches :data:`AO_REACH` times its height (at most :data:`AO_MAX_REACH_M`), fading to zero there. Ellipsoids
+    and primitives higher than :data:`AO_MAX_BOTTOM_M` above the ground are left out. Computed once per sequence
+    over ``region`` = (x0, x1, y0, y1) and read bilinearly, like :class:`ShadowMap`.
+    """
+
+    def __init__(self, world: World, region: tuple[float, float, float, float], texel_m: float,
+                 device: torch.device) -> None:
+        self.texel_m = float(texel_m)
+        self.x0, self.y0 = float(region[0]), float(region[2])
+        self.nx = max(2, int((region[1] - region[0]) / texel_m) + 1)
+        self.ny = max(2, int((region[3] - region[2]) / texel_m) + 1)
+        self.hidden = torch.zeros(self.ny, self.nx, dtype=torch.float32, device=device)
+        prims = world.prims
+        bottom = prims.center[:, 2] - prims.half[:, 2]
+        top = prims.center[:, 2] + prims.half[:, 2]
+        keep = (prims.kind == BOX) & (bottom <= AO_MAX_BOTTOM_M) & (top > 0)
+        for i in keep.nonzero().squeeze(1).tolist():
+            self._add(prims.center[i].tolist(), prims.half[i].tolist(), float(prims.yaw[i]),
+                      max(float(bottom[i]), 0.0), float(top[i]))
+
+    def _add(self, center: list[float], half: list[float], yaw: float, clearance: float, top: float) -> None:
+        """Take the larger of the grid's hidden share and one box's over the texels it reaches."""
+        reach = min(AO_REACH * top, AO_MAX_REACH_M)
+        radius = math.hypot(half[0], half[1]) + reach
+        u0 = max(0, math.floor((center[0] - radius - self.x0) / self.texel_m))
+        u1 = min(self.nx - 1, math.ceil((center[0] + radius - self.x0) / self.texel_m))
+        v0 = max(0, math.floor((center[1] - radius - self.y0) / self.texel_m))
+        v1 = min(self.ny - 1, math.ceil((center[1] + radius - self.y0) / self.texel_m))
+        if u0 > u1 or v0 > v1:
+            return
+        dev = self.hidden.device
+        x = self.x0 + torch.arange(u0, u1 + 1, device=dev, dtype=torch.float32) * self.texel_m - center[0]
+        y = self.y0 + torch.arange(v0, v1 + 1, device=dev, dtype=torch.float32) * self.texel_m - center[1]
+        y, x = torch.meshgrid(y, x, indexing="ij")
+        c, s = math.cos(yaw), math.sin(yaw)
+        lx, ly = c * x + s * y, -s * x + c * y  # the texels in the box's own axes
+        ex, ey = lx.abs() - half[0], ly.abs() - half[1]  # beyond the footprint's faces
+        d = torch.hypot(ex.clamp_min(0), ey.clamp_min(0))
+        depth = torch.where(ey > ex, torch.full_like(d, 2 * half[1]), torch.full_like(d, 2 * half[0]))
+        wall = 0.5 * ((d + depth) / torch.sqrt((d + depth) ** 2 + clearance ** 2) - d / torch.sqrt(d ** 2 + top ** 2))
+        # The azimuth the footprint spans from the texel: the widest angle between the directions to its corners,
+        # measured from the direction to its centre.
+        angles = [torch.atan2(-lx * (b * half[1] - ly) + ly * (a * half[0] - lx),
+                              -lx * (a * half[0] - lx) - ly * (b * half[1] - ly))
+                  for a in (-1.0, 1.0) for b in (-1.0, 1.0)]
+        angles = torch.stack(angles)
+        span = (angles.amax(0) - angles.amin(0)) / math.pi
+        fade_out = (1 - (d / reach) ** 2).clamp_min(0) ** 2
+        outside = wall * span * fade_out
+        e = (-torch.maximum(ex, ey)).clamp_min(0)
+        inside = 1 - 0.5 * clearance ** 2 / (clearance ** 2 + e ** 2 + 1e-12)
+        hidden = torch.where(torch.maximum(ex, ey) > 0, outside, inside).clamp(0, 1)
+        view = self.hidden[v0:v1 + 1, u0:u1 + 1]
+        torch.maximum(view, hidden, out=view)
+
+    def ambient(self, p: torch.Tensor) -> torch.Tensor:
+        """Return the (N,) share of the ambient light that reaches ground points ``p`` (N, 3) (1 outside the grid)."""
+        p = p.to(self.hidden)
+        gx = (p[:, 0] - self.x0) / (self.texel_m * (self.nx - 1)) * 2 - 1
+        gy = (p[:, 1] - self.y0) / (self.texel_m * (self.ny - 1)) * 2 - 1
+        grid = torch.stack((gx, gy), -1)[None, None]
+        h = F.grid_sample(self.hidden[None, None], grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+        return 1 - h[0, 0, 0]
+
+
 class Renderer:
     """Renders views of one world under one lighting.
 
@@ -128,6 +214,12 @@ class Renderer:
         self.height, self.width = height, width
         self.render_distance_m = float(render_distance_m)
         self.shadow_map: ShadowMap | None = None
+        self.ambient_map: AmbientOcclusionMap | None = None
+
+    def build_ambient_occlusion(self, region: tuple[float, float, float, float], texel_m: float = 0.2) -> None:
+        """Compute the ambient occlusion of the ground over ``region`` = (x0, x1, y0, y1) metres (once per
+        sequence; :class:`AmbientOcclusionMap`)."""
+        self.ambient_map = AmbientOcclusionMap(self.world, region, texel_m, self.device)
 
     def build_shadows(self, region: tuple[float, float, float, float], texel_m: float = 0.4) -> None:
         """Compute the shadow map over ``region`` = (x0, x1, y0, y1) metres of the ground (once per sequence)."""
@@ -193,5 +285,8 @@ class Renderer:
             sd = self.light.sun_dir
             slope = sd[2] / max(1e-3, (sd[0] ** 2 + sd[1] ** 2) ** 0.5)
             shadow = self.shadow_map.shadow(p, 0.15 + 1.5 * self.shadow_map.texel_m * min(slope, 4.0))
-        rgb[hi] = shade(albedo, normal, self.light, shadow)
+        ambient = None
+        if self.ambient_map is not None:
+            ambient = torch.cat((self.ambient_map.ambient(pg), torch.ones(len(oi), device=self.device)))
+        rgb[hi] = shade(albedo, normal, self.light, shadow, ambient)
         return rgb.clamp(0, 1).reshape(self.height, self.width, 3), ground_cls

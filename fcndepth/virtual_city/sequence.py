@@ -21,6 +21,10 @@ from fcndepth.virtual_city.trajectory import Trajectory, sample_intrinsics, samp
 from fcndepth.virtual_city.world import World, generate_world
 
 SHADOW_MARGIN_M = 120.0
+# The texel of the ambient-occlusion map: fine enough for the dark strip under a parked car (0.2-0.3 m high).
+AMBIENT_TEXEL_M = 0.2
+# The ambient-occlusion map covers the trajectory plus this margin (a car's dark strip beyond it is under a pixel).
+AMBIENT_MARGIN_M = 80.0
 
 
 @dataclass
@@ -74,11 +78,15 @@ def plan_sequence(cfg: GeneratorConfig, split: str, index: int) -> SequencePlan:
 def make_renderer(cfg: GeneratorConfig, plan: SequencePlan, device: str | torch.device = "cpu") -> Renderer:
     """Return the renderer of a sequence, with its shadow map covering the trajectory plus a margin."""
     renderer = Renderer(plan.world, plan.lighting, cfg.height, cfg.width, cfg.render_distance_m, device)
+    pos = plan.trajectory.positions(np.arange(plan.num_frames) / plan.fps)
+    region = (pos[:, 0].min() - SHADOW_MARGIN_M, pos[:, 0].max() + SHADOW_MARGIN_M,
+              pos[:, 1].min() - SHADOW_MARGIN_M, pos[:, 1].max() + SHADOW_MARGIN_M)
     if cfg.shadows:
-        pos = plan.trajectory.positions(np.arange(plan.num_frames) / plan.fps)
-        region = (pos[:, 0].min() - SHADOW_MARGIN_M, pos[:, 0].max() + SHADOW_MARGIN_M,
-                  pos[:, 1].min() - SHADOW_MARGIN_M, pos[:, 1].max() + SHADOW_MARGIN_M)
         renderer.build_shadows(region, cfg.shadow_texel_m)
+    if cfg.ambient_occlusion:
+        grow = AMBIENT_MARGIN_M - SHADOW_MARGIN_M
+        renderer.build_ambient_occlusion((region[0] - grow, region[1] + grow, region[2] - grow, region[3] + grow),
+                                         AMBIENT_TEXEL_M)
     return renderer
 
 

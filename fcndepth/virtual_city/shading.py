@@ -228,12 +228,16 @@ def object_albedo(prims: W.Primitives, ids: torch.Tensor, p_world: torch.Tensor,
     return out.clamp(0, 1)
 
 
-def shade(albedo: torch.Tensor, normal: torch.Tensor, light: Lighting, shadow: torch.Tensor | None = None):
-    """Return the (N, 3) colour of surfaces: albedo × (hemispheric ambient + sun · max(0, n·s) · unshadowed)."""
+def shade(albedo: torch.Tensor, normal: torch.Tensor, light: Lighting, shadow: torch.Tensor | None = None,
+          ambient: torch.Tensor | None = None):
+    """Return the (N, 3) colour of surfaces: albedo × (hemispheric ambient · unoccluded share ``ambient`` (N,)
+    + sun · max(0, n·s) · unshadowed)."""
     dev, dt = albedo.device, albedo.dtype
     sun = torch.tensor(light.sun_dir, device=dev, dtype=dt)
     lam = (normal @ sun).clamp_min(0)
     if shadow is not None:
         lam = lam * (1 - shadow)
     amb = torch.tensor(light.ambient_rgb, device=dev, dtype=dt) * (0.8 + 0.2 * normal[:, 2:3])
+    if ambient is not None:
+        amb = amb * ambient[:, None]
     return albedo * (amb + lam[:, None] * torch.tensor(light.sun_rgb, device=dev, dtype=dt))

@@ -56,6 +56,9 @@ class WorldConfig:
             so that a driving camera can face a façade ahead. 0 draws nothing (the city of older versions).
         approach_fraction: share of car sequences that drive towards such a closed end and stop 4-30 m short
             of its façade (only where the city has one).
+        car_wheels: give every parked car four wheels (dark ellipsoids below its body, part of the car), so that
+            the road shows between them under the body; false: the body alone. Drawn from the car's own size, so
+            the rest of the city is the same either way.
     """
 
     size_m: float = 640.0
@@ -71,6 +74,7 @@ class WorldConfig:
     overhead_per_km: float = 1.5
     closed_street_fraction: float = 0.0
     approach_fraction: float = 0.0
+    car_wheels: bool = False
 
     def __post_init__(self) -> None:
         self.block_m = tuple(float(v) for v in self.block_m)
