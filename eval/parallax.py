@@ -127,9 +127,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--root", default="data/virtual_city", help="the virtual-city data folder")
     parser.add_argument("--train", type=int, default=50, help="training sequences of the set (its key)")
     parser.add_argument("--split", default="test")
+    parser.add_argument("--drone-fraction", type=float, default=0.0,
+                        help="the set's share of drone sequences (its key; 0 as conf/data/virtual_city.yaml)")
     parser.add_argument("--presets", nargs="+", default=["ultrafast", "fast", "medium"], help="DIS presets")
     args = parser.parse_args(argv)
-    source = VirtualCitySource(root=args.root, sequences={"train": args.train, "val": 2, "test": 4})
+    source = VirtualCitySource(root=args.root, sequences={"train": args.train, "val": 2, "test": 4},
+                               drone_fraction=args.drone_fraction)
     dataset = source.dataset(args.split)
     items = (dataset[i] for i in tqdm(range(len(dataset)), desc="parallax"))
     cars = [item for item in items if dataset.kind_of(item["name"]) == "car"]
