@@ -123,12 +123,12 @@ class AmbientOcclusionMap:
     factor of a strip), less the gap below a raised box (a car body ``c`` above the road: seen from the point
     through its whole depth ``W``, ``(1 - (d + W) / sqrt((d + W)² + c²)) / 2``), times the share of the half
     sky that the footprint spans in azimuth from the point (``(2/π) atan(L / 2d)`` facing the middle of an edge
-    of length ``L``). Under a raised box, at
-    ``e`` inside its nearest edge, the sky shows only through the gap: ``1 - c² / (c² + e²) / 2`` is hidden (0.5
-    at the edge, nearly all under a car's middle). Overlapping objects take the larger share, and each one's
-    reaches :data:`AO_REACH` times its height (at most :data:`AO_MAX_REACH_M`), fading to zero there. Ellipsoids
-    and primitives higher than :data:`AO_MAX_BOTTOM_M` above the ground are left out. Computed once per sequence
-    over ``region`` = (x0, x1, y0, y1) and read bilinearly, like :class:`ShadowMap`.
+    of length ``L``). Under a raised box, at ``e`` inside its nearest edge, the sky shows only through the gap:
+    ``1 - c² / (c² + e²) / 2`` is hidden (0.5 at the edge, nearly all under a car's middle). Overlapping objects
+    take the larger share, and each one's reaches :data:`AO_REACH` times its height (at most
+    :data:`AO_MAX_REACH_M`), fading to zero there. Ellipsoids and primitives higher than :data:`AO_MAX_BOTTOM_M`
+    above the ground are left out. Computed once per sequence over ``region`` = (x0, x1, y0, y1) and read
+    bilinearly, like :class:`ShadowMap`.
     """
 
     def __init__(self, world: World, region: tuple[float, float, float, float], texel_m: float,
@@ -168,9 +168,11 @@ class AmbientOcclusionMap:
         wall = 0.5 * ((d + depth) / torch.sqrt((d + depth) ** 2 + clearance ** 2) - d / torch.sqrt(d ** 2 + top ** 2))
         # The azimuth the footprint spans from the texel: the widest angle between the directions to its corners,
         # measured from the direction to its centre.
-        angles = [torch.atan2(-lx * (b * half[1] - ly) + ly * (a * half[0] - lx),
-                              -lx * (a * half[0] - lx) - ly * (b * half[1] - ly))
-                  for a in (-1.0, 1.0) for b in (-1.0, 1.0)]
+        angles = []
+        for a in (-1.0, 1.0):
+            for b in (-1.0, 1.0):
+                vx, vy = a * half[0] - lx, b * half[1] - ly  # to the corner; (-lx, -ly) is to the centre
+                angles.append(torch.atan2(-lx * vy + ly * vx, -lx * vx - ly * vy))
         angles = torch.stack(angles)
         span = (angles.amax(0) - angles.amin(0)) / math.pi
         fade_out = (1 - (d / reach) ** 2).clamp_min(0) ** 2
