@@ -28,7 +28,8 @@ PAPER_HZ = 300.0
 
 
 def run_row(folder: Path, label: str | None = None) -> dict[str, Any]:
-    """Return one row of :data:`COLUMNS` for the run ``folder`` (NaN where a table is missing).
+    """Return one row of :data:`COLUMNS` for the run ``folder`` (NaN where a table is missing; ``car_delta1`` is the
+    whole split's where the set has no drone flights, ``data.drone_fraction: 0``).
 
     Raises:
         DataError: when the folder has no ``metrics.json`` or no resolved config.
@@ -45,6 +46,10 @@ def run_row(folder: Path, label: str | None = None) -> dict[str, Any]:
     batch = OmegaConf.select(cfg, "trainer.batch_size", default=None)
     nan = math.nan
     kinds = metrics.get("by_kind", {})
+    synthetic = _number(metrics["metrics"][model].get("delta1"))
+    car = _number(kinds.get(f"{model} (car)", {}).get("delta1"))
+    if math.isnan(car) and not kinds and OmegaConf.select(cfg, "data.drone_fraction", default=None) == 0:
+        car = synthetic  # a set without drone flights: its whole split is the car split
     real = metrics.get("real", {}).get("metrics", {})
     return {
         "run": label or folder.name,
@@ -52,8 +57,8 @@ def run_row(folder: Path, label: str | None = None) -> dict[str, Any]:
         "train_frames": int(sequences) * int(per_seq) if sequences is not None and per_seq is not None else nan,
         "images_seen": int(train["steps"]) * int(batch) if train.get("steps") and batch else nan,
         "train_minutes": float(train["seconds"]) / 60 if train.get("seconds") else nan,
-        "synthetic_delta1": _number(metrics["metrics"][model].get("delta1")),
-        "car_delta1": _number(kinds.get(f"{model} (car)", {}).get("delta1")),
+        "synthetic_delta1": synthetic,
+        "car_delta1": car,
         "real_delta1": _number(real.get(model, {}).get("delta1")),
         "real_abs_rel": _number(real.get(model, {}).get("abs_rel")),
         "real_si_log": _number(real.get(model, {}).get("si_log")),
