@@ -48,7 +48,7 @@ def run_row(folder: Path, label: str | None = None) -> dict[str, Any]:
     kinds = metrics.get("by_kind", {})
     synthetic = _number(metrics["metrics"][model].get("delta1"))
     car = _number(kinds.get(f"{model} (car)", {}).get("delta1"))
-    if math.isnan(car) and not kinds and OmegaConf.select(cfg, "data.drone_fraction", default=None) == 0:
+    if not kinds and OmegaConf.select(cfg, "data.drone_fraction", default=None) == 0:
         car = synthetic  # a set without drone flights: its whole split is the car split
     real = metrics.get("real", {}).get("metrics", {})
     return {

@@ -142,9 +142,9 @@ class AmbientOcclusionMap:
         bottom = prims.center[:, 2] - prims.half[:, 2]
         top = prims.center[:, 2] + prims.half[:, 2]
         keep = (prims.kind == BOX) & (bottom <= AO_MAX_BOTTOM_M) & (top > 0)
-        for i in keep.nonzero().squeeze(1).tolist():
-            self._add(prims.center[i].tolist(), prims.half[i].tolist(), float(prims.yaw[i]),
-                      max(float(bottom[i]), 0.0), float(top[i]))
+        for center, half, yaw, low, high in zip(prims.center[keep].tolist(), prims.half[keep].tolist(),
+                                                prims.yaw[keep].tolist(), bottom[keep].tolist(), top[keep].tolist()):
+            self._add(center, half, yaw, max(low, 0.0), high)
 
     def _add(self, center: list[float], half: list[float], yaw: float, clearance: float, top: float) -> None:
         """Take the larger of the grid's hidden share and one box's over the texels it reaches."""

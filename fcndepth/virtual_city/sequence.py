@@ -79,14 +79,14 @@ def make_renderer(cfg: GeneratorConfig, plan: SequencePlan, device: str | torch.
     """Return the renderer of a sequence, with its shadow map covering the trajectory plus a margin."""
     renderer = Renderer(plan.world, plan.lighting, cfg.height, cfg.width, cfg.render_distance_m, device)
     pos = plan.trajectory.positions(np.arange(plan.num_frames) / plan.fps)
-    region = (pos[:, 0].min() - SHADOW_MARGIN_M, pos[:, 0].max() + SHADOW_MARGIN_M,
-              pos[:, 1].min() - SHADOW_MARGIN_M, pos[:, 1].max() + SHADOW_MARGIN_M)
+
+    def region(margin: float) -> tuple[float, float, float, float]:
+        return (pos[:, 0].min() - margin, pos[:, 0].max() + margin, pos[:, 1].min() - margin, pos[:, 1].max() + margin)
+
     if cfg.shadows:
-        renderer.build_shadows(region, cfg.shadow_texel_m)
+        renderer.build_shadows(region(SHADOW_MARGIN_M), cfg.shadow_texel_m)
     if cfg.ambient_occlusion:
-        grow = AMBIENT_MARGIN_M - SHADOW_MARGIN_M
-        renderer.build_ambient_occlusion((region[0] - grow, region[1] + grow, region[2] - grow, region[3] + grow),
-                                         AMBIENT_TEXEL_M)
+        renderer.build_ambient_occlusion(region(AMBIENT_MARGIN_M), AMBIENT_TEXEL_M)
     return renderer
 
 
