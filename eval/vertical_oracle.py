@@ -25,7 +25,7 @@ from scipy import ndimage
 from eval.formulas import error_sums, metrics_from_sums
 from fcndepth.errors import ShapeError
 from fcndepth.models.camera import street_depth, tilted_road_depth
-from fcndepth.models.vertical import ground_target, vertical_world_log_depth
+from fcndepth.models.vertical import CONTACTS, ground_target, vertical_world_log_depth
 
 METRICS = ("delta1", "abs_rel", "rmse", "si_log")
 
@@ -81,14 +81,29 @@ def fit_road_tilt(depth: np.ndarray, valid: np.ndarray, K: np.ndarray, camera_he
     return float(coef[1]), float(coef[2])
 
 
+def _log_roads(K: torch.Tensor, h: int, w: int, camera_height_m: float, far_m: float, contact: str,
+               tilt: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Return the float64 log depth of the road (level, or tilted by ``tilt``) and, for ``contact="edge"``, of the
+    road through the rows' top edges (:class:`fcndepth.models.vertical.VerticalWorld`'s contact), else None."""
+    def road(offset: float) -> torch.Tensor:
+        if tilt is None:
+            return street_depth(K, 1, h, w, camera_height_m, far_m, 0.0, torch.device("cpu"), offset).double()
+        return tilted_road_depth(K, tilt, h, w, camera_height_m, far_m, offset).double()
+
+    if contact not in CONTACTS:
+        raise ValueError(f"contact: expected one of {', '.join(CONTACTS)}, got {contact!r}")
+    return torch.log(road(0.0)), (torch.log(road(-0.5)) if contact == "edge" else None)
+
+
 def vertical_world_depth(ground: np.ndarray, K: np.ndarray, camera_height_m: float = 1.65,
-                         far_m: float = 80.0) -> np.ndarray:
-    """Return the (H, W) float64 depth of the vertical world for a known bool ground mask (``p`` 0 or 1)."""
+                         far_m: float = 80.0, contact: str = "centre") -> np.ndarray:
+    """Return the (H, W) float64 depth of the vertical world for a known bool ground mask (``p`` 0 or 1), with
+    upright pixels meeting the road at the ``contact`` of the first ground pixel below them."""
     h, w = ground.shape
     Kt = torch.from_numpy(np.asarray(K, np.float32))[None]
-    road = street_depth(Kt, 1, h, w, camera_height_m, far_m, 0.0, torch.device("cpu")).double()
+    log_road, log_contact = _log_roads(Kt, h, w, camera_height_m, far_m, contact)
     p = torch.from_numpy(np.asarray(ground, np.float64))[None, None]
-    return vertical_world_log_depth(p, torch.log(road)).exp()[0, 0].numpy()
+    return vertical_world_log_depth(p, log_road, log_contact).exp()[0, 0].numpy()
 
 
 def frame_metrics(pred: np.ndarray, depth: np.ndarray, valid: np.ndarray, crop: str = "garg",
@@ -102,49 +117,52 @@ def frame_metrics(pred: np.ndarray, depth: np.ndarray, valid: np.ndarray, crop: 
     return {k: float(out[k][0]) for k in METRICS}
 
 
-def score_frames(frames, thresholds=(0.2, 0.3, 0.5), camera_height_m: float = 1.65) -> dict[str, dict[str, float]]:
+def score_frames(frames, thresholds=(0.2, 0.3, 0.5), camera_height_m: float = 1.65,
+                 contact: str = "centre") -> dict[str, dict[str, float]]:
     """Return the mean :data:`METRICS` over ``frames`` (``(depth, valid, K)`` at the frame's resolution) of the flat
-    road and of the vertical world with the LiDAR ground mask at each height threshold."""
+    road and of the vertical world with the LiDAR ground mask at each height threshold (and ``contact``)."""
     rows: dict[str, list[dict[str, float]]] = {}
     for depth, valid, K in frames:
         h, w = depth.shape
         Kt = torch.from_numpy(np.asarray(K, np.float32))[None]
         road = street_depth(Kt, 1, h, w, camera_height_m, 80.0, 0.0, torch.device("cpu"))[0, 0].double().numpy()
         rows.setdefault("flat road", []).append(frame_metrics(road, depth, valid))
-        tilted = tilted_road_depth(Kt, torch.tensor([fit_road_tilt(depth, valid, K, camera_height_m)]), h, w,
-                                   camera_height_m, 80.0)[0, 0].double()
+        tilt = torch.tensor([fit_road_tilt(depth, valid, K, camera_height_m)])
+        log_tilted, log_tilted_contact = _log_roads(Kt, h, w, camera_height_m, 80.0, contact, tilt)
         rows.setdefault("flat road tilted to the LiDAR's road plane", []).append(
-            frame_metrics(tilted.numpy(), depth, valid))
+            frame_metrics(log_tilted.exp()[0, 0].numpy(), depth, valid))
         for thr in thresholds:
             mask = lidar_ground_mask(depth, valid, K, camera_height_m, thr)
-            pred = vertical_world_depth(mask, K, camera_height_m)
+            pred = vertical_world_depth(mask, K, camera_height_m, contact=contact)
             rows.setdefault(f"vertical world, LiDAR ground < {thr:g} m", []).append(frame_metrics(pred, depth, valid))
             if thr == 0.3:
                 on_tilt = vertical_world_log_depth(torch.from_numpy(mask.astype(np.float64))[None, None],
-                                                   torch.log(tilted)[None, None]).exp()[0, 0].numpy()
+                                                   log_tilted, log_tilted_contact).exp()[0, 0].numpy()
                 rows.setdefault("vertical world, LiDAR ground < 0.3 m, road tilted to the LiDAR's plane", []).append(
                     frame_metrics(on_tilt, depth, valid))
     return {name: {k: float(np.mean([r[k] for r in rs])) for k in METRICS} for name, rs in rows.items()}
 
 
-def score_virtual_city(items, camera_height_m: float = 1.65, max_depth_m: float = 80.0) -> dict[str, dict[str, float]]:
+def score_virtual_city(items, camera_height_m: float = 1.65, max_depth_m: float = 80.0,
+                       contact: str = "centre") -> dict[str, dict[str, float]]:
     """Return the mean :data:`METRICS` over virtual-city items (``class_id``, ``K``, ``road_tilt``, depth truth) of
     the level road and of the road tilted by each item's ``road_tilt`` (the camera's true roll and pitch), alone and
-    under the vertical world with the rendered ground mask (:func:`fcndepth.models.vertical.ground_target`): what
-    the representation can reach on the city, with and without knowing the camera's tilt (no crop)."""
+    under the vertical world with the rendered ground mask (:func:`fcndepth.models.vertical.ground_target`) and
+    ``contact``: what the representation can reach on the city, with and without knowing the camera's tilt (no
+    crop)."""
     rows: dict[str, list[dict[str, float]]] = {}
     for item in items:
         h, w = item["depth"].shape[-2:]
         K = item["K"][None].float()
         p = ground_target(item["class_id"].view(1, 1, h, w)).double()
-        roads = {"level road": street_depth(K, 1, h, w, camera_height_m, max_depth_m, 0.0, torch.device("cpu")),
-                 "road tilted by the true pose": tilted_road_depth(K, item["road_tilt"][None], h, w, camera_height_m,
-                                                                   max_depth_m)}
+        roads = {"level road": _log_roads(K, h, w, camera_height_m, max_depth_m, contact),
+                 "road tilted by the true pose": _log_roads(K, h, w, camera_height_m, max_depth_m, contact,
+                                                            item["road_tilt"][None])}
         depth = item["depth"][0].double().numpy()
         valid = item["valid"][0].numpy() & (depth < max_depth_m)
-        for name, road in roads.items():
-            world = vertical_world_log_depth(p, torch.log(road.double())).exp()
-            for label, pred in ((name, road), (f"vertical world, rendered mask, {name}", world)):
+        for name, (log_road, log_contact) in roads.items():
+            world = vertical_world_log_depth(p, log_road, log_contact).exp()
+            for label, pred in ((name, log_road.exp()), (f"vertical world, rendered mask, {name}", world)):
                 rows.setdefault(label, []).append(frame_metrics(pred[0, 0].double().numpy(), depth, valid, "none",
                                                                 max_depth_m))
     return {name: {k: float(np.mean([r[k] for r in rs])) for k in METRICS} for name, rs in rows.items()}
@@ -171,6 +189,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--train", type=int, default=50, help="training sequences of the set (its key)")
     parser.add_argument("--residential-fraction", type=float, default=0.0, help="data.residential_fraction of the set")
     parser.add_argument("--split", default="test")
+    parser.add_argument("--contact", choices=CONTACTS, default="centre",
+                        help="where an upright pixel meets the road (model.vertical_contact)")
     args = parser.parse_args(argv)
     if args.virtual_city:
         from fcndepth.virtual_city.source import VirtualCitySource
@@ -179,7 +199,7 @@ def main(argv: list[str] | None = None) -> None:
                                  drone_fraction=0.0, residential_fraction=args.residential_fraction)
         dataset = city.dataset(args.split)
         _print_table(f"{city.describe()}, split {args.split}: depth <= 80 m, no crop, no scaling, mean over frames",
-                     score_virtual_city(dataset[i] for i in range(len(dataset))))
+                     score_virtual_city((dataset[i] for i in range(len(dataset))), contact=args.contact))
         return
     source = KittiObjectSource(args.root)
 
@@ -193,7 +213,7 @@ def main(argv: list[str] | None = None) -> None:
             yield depth, valid & (depth < 80.0), calib.K
 
     _print_table(f"{source.describe()}: depth 1e-3-80 m, Garg crop, no scaling, mean over frames",
-                 score_frames(frames()))
+                 score_frames(frames(), contact=args.contact))
 
 
 if __name__ == "__main__":

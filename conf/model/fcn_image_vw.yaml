@@ -26,3 +26,6 @@ vertical_residual: true
 # Tilt the vertical world's road by the camera's roll and pitch as the network reads them from the image (a linear
 # layer on the bottleneck's mean; fcndepth.models.camera.tilted_road_depth); false: a level road.
 vertical_tilt: false
+# Where an upright pixel meets the road: centre (of the first ground pixel below it) | edge (that pixel's top edge,
+# half a row higher: where the two rows meet; fcndepth.models.vertical.VerticalWorld).
+vertical_contact: centre

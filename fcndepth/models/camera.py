@@ -128,14 +128,15 @@ def street_depth(
     far_m: float,
     street_half_width_m: float,
     device: torch.device,
+    row_offset: float = 0.0,
 ) -> torch.Tensor:
     """Return the (B, 1, H, W) float32 depth in metres of a flat road with optional street walls, capped at ``far_m``.
 
     The road lies ``camera_height_m`` below a level camera: ``z = camera_height_m / ray_y`` below the horizon.
     With ``street_half_width_m > 0`` two vertical walls stand that far to either side of the camera, parallel to
     the optical axis (``z = street_half_width_m / |ray_x|``), and each pixel takes the nearer surface; 0 means
-    road only. Rays that meet neither within ``far_m`` take ``far_m``. TorchScript-compatible, like
-    :func:`camera_channels`.
+    road only. Rays that meet neither within ``far_m`` take ``far_m``. ``row_offset`` casts each pixel's ray that
+    many rows below its centre (-0.5: through its top edge). TorchScript-compatible, like :func:`camera_channels`.
 
     Example:
         >>> K = torch.tensor([[[10.0, 0, 2], [0, 10.0, 1], [0, 0, 1]]])
@@ -148,7 +149,7 @@ def street_depth(
     K = _intrinsics(K, batch, height, width, device)
     fx, cx = K[:, 0, 0].view(-1, 1, 1, 1), K[:, 0, 2].view(-1, 1, 1, 1)
     fy, cy = K[:, 1, 1].view(-1, 1, 1, 1), K[:, 1, 2].view(-1, 1, 1, 1)
-    v = torch.arange(height, dtype=torch.float32, device=K.device).view(1, 1, height, 1)
+    v = torch.arange(height, dtype=torch.float32, device=K.device).view(1, 1, height, 1) + row_offset
     depth = _plane_depth((v - cy) / fy, camera_height_m, far_m).expand(-1, -1, -1, width)
     if street_half_width_m > 0:
         u = torch.arange(width, dtype=torch.float32, device=K.device).view(1, 1, 1, width)
@@ -158,14 +159,15 @@ def street_depth(
 
 
 def tilted_road_depth(K: torch.Tensor | None, tilt: torch.Tensor, height: int, width: int, camera_height_m: float,
-                      far_m: float) -> torch.Tensor:
+                      far_m: float, row_offset: float = 0.0) -> torch.Tensor:
     """Return the (B, 1, H, W) float32 depth of a road ``camera_height_m`` below a tilted camera, capped at ``far_m``.
 
     ``tilt`` (B, 2) is ``(a, b)``: the road's downward normal in camera coordinates (x right, y down, z forward)
     is ``(a, 1, b) / sqrt(1 + a² + b²)``, so ``a`` rolls the horizon (a > 0: the road rises to the left of the
     image) and ``b`` pitches it (b > 0: the camera looks down, the horizon moves up by about ``fy · b`` rows). A
     pixel's ray ``((u - c_x) / f_x, (v - c_y) / f_y, 1)`` meets the road at ``z = camera_height_m / (n · ray)``.
-    ``tilt = 0`` gives :func:`street_depth`'s level road exactly. Differentiable in ``tilt``; TorchScript-compatible.
+    ``tilt = 0`` gives :func:`street_depth`'s level road exactly, ``row_offset`` included. Differentiable in
+    ``tilt``; TorchScript-compatible.
 
     Example:
         >>> K = torch.tensor([[[10.0, 0, 2], [0, 10.0, 1], [0, 0, 1]]])
@@ -180,7 +182,7 @@ def tilted_road_depth(K: torch.Tensor | None, tilt: torch.Tensor, height: int, w
     fx, cx = K[:, 0, 0].view(-1, 1, 1, 1), K[:, 0, 2].view(-1, 1, 1, 1)
     fy, cy = K[:, 1, 1].view(-1, 1, 1, 1), K[:, 1, 2].view(-1, 1, 1, 1)
     u = torch.arange(width, dtype=torch.float32, device=K.device).view(1, 1, 1, width)
-    v = torch.arange(height, dtype=torch.float32, device=K.device).view(1, 1, height, 1)
+    v = torch.arange(height, dtype=torch.float32, device=K.device).view(1, 1, height, 1) + row_offset
     a, b = tilt[:, 0].float().view(-1, 1, 1, 1), tilt[:, 1].float().view(-1, 1, 1, 1)
     ray = (a * (u - cx) / fx + (v - cy) / fy + b) * torch.rsqrt(1.0 + a * a + b * b)
     return _plane_depth(ray, camera_height_m, far_m)

@@ -88,6 +88,9 @@ class DepthFCN(Encoder):
             them: a linear layer on the mean of the bottleneck features gives the road's tilt
             (:func:`fcndepth.models.camera.tilted_road_depth`, at most :data:`MAX_TILT` each way, zero, the level
             road, at initialisation). False: the road is level, as a KITTI camera's nearly is.
+        vertical_contact: with ``vertical_world``, where an upright pixel meets the road: ``"centre"``, at the
+            centre of the first ground pixel below it; ``"edge"``, at that pixel's top edge
+            (:class:`~fcndepth.models.vertical.VerticalWorld`).
 
     The camera options live in ``self.cues`` (:class:`~fcndepth.models.camera.CameraCues`, shared with
     :class:`~fcndepth.models.fast.FastDepthFCN`).
@@ -128,6 +131,7 @@ class DepthFCN(Encoder):
         vertical_world: bool = False,
         vertical_residual: bool = True,
         vertical_tilt: bool = False,
+        vertical_contact: str = "centre",
     ) -> None:
         if vertical_world and ground_prior:
             raise ConfigError("model.vertical_world replaces model.ground_prior: set ground_prior: false")
@@ -158,7 +162,7 @@ class DepthFCN(Encoder):
         self.vertical_world = bool(vertical_world)
         self.up3 = upconv(d2 + extra2, 2 if self.vertical_world else 1, 4)
         self.vertical = VerticalWorld(self.min_depth_m, self.max_depth_m, camera_height_m, ground_prior_far_m,
-                                      residual=vertical_residual)
+                                      residual=vertical_residual, contact=vertical_contact)
         # The road's tilt (roll and pitch of the camera over it) from the bottleneck's mean, zero at initialisation.
         self.vertical_tilt, self.max_tilt = bool(vertical_tilt), MAX_TILT
         self.last_tilt: torch.Tensor | None = None

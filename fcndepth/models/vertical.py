@@ -34,12 +34,15 @@ from contextlib import contextmanager
 import torch
 from torch import nn
 
+from fcndepth.errors import ConfigError
 from fcndepth.models.camera import log_depth_score, street_depth, tilted_road_depth
 from fcndepth.virtual_city import classes as C
 
 # Classes whose pixels take the prior (the road's depth below the horizon, far above it): every class that is not an
 # obstacle (ground, road, sidewalk, sky).
 PRIOR_CLASSES = tuple(k for k in range(C.NUM_CLASSES) if k not in C.OBSTACLE_CLASSES)
+# Where an upright pixel meets the road (VerticalWorld's contact, model.vertical_contact).
+CONTACTS = ("centre", "edge")
 # The ground logit's initial bias: p = sigmoid(3) = 0.95 everywhere, so the untrained head is near the flat road.
 INITIAL_GROUND_LOGIT = 3.0
 # A traced graph (ONNX export) unrolls the scan for the example's height; it covers this many rows whatever that
@@ -47,7 +50,8 @@ INITIAL_GROUND_LOGIT = 3.0
 TRACED_MAX_ROWS = 4096
 
 
-def vertical_world_log_depth(p: torch.Tensor, log_road: torch.Tensor) -> torch.Tensor:
+def vertical_world_log_depth(p: torch.Tensor, log_road: torch.Tensor,
+                             log_contact: torch.Tensor | None = None) -> torch.Tensor:
     """Return the (B, 1, H, W) log depth of the vertical world for prior weights ``p`` and road log depth ``log_road``.
 
     Solves ``L[H-1] = a[H-1]``, ``L[y] = p[y] a[y] + (1 - p[y]) L[y+1]`` in every column (``a = log_road``) by a
@@ -55,12 +59,30 @@ def vertical_world_log_depth(p: torch.Tensor, log_road: torch.Tensor) -> torch.T
     ``y … y+2s-1``. TorchScript-compatible; the dtype is ``p``'s. Under tracing (ONNX export) the scan covers
     :data:`TRACED_MAX_ROWS` rows, not the example's height, so that the unrolled graph holds for taller frames.
 
+    With ``log_contact`` a ground pixel keeps its own depth ``a`` but hands the upright pixels above it
+    ``log_contact`` instead (the road at its top edge, where an upright surface whose lowest pixel is the row above
+    meets the road on average): ``U[y] = p[y] c[y] + (1 - p[y]) U[y+1]`` is scanned with ``c = log_contact``, and
+    ``L[y] = p[y] a[y] + (1 - p[y]) U[y+1]``.
+
     Example:
         >>> a = torch.log(torch.tensor([30.0, 20.0, 10.0, 5.0])).view(1, 1, 4, 1)
         >>> p = torch.tensor([0.0, 0.0, 1.0, 1.0]).view(1, 1, 4, 1)  # a wall standing on the road at 10 m
         >>> [round(float(z), 3) for z in vertical_world_log_depth(p, a).exp().flatten()]
         [10.0, 10.0, 10.0, 5.0]
+        >>> c = torch.log(torch.tensor([40.0, 25.0, 14.0, 7.0])).view(1, 1, 4, 1)  # the rows' top edges
+        >>> [round(float(z), 3) for z in vertical_world_log_depth(p, a, c).exp().flatten()]
+        [14.0, 14.0, 10.0, 5.0]
     """
+    if log_contact is None:
+        return _stand_on_ground(p, log_road)
+    handed = _stand_on_ground(p, log_contact)
+    below = torch.cat([handed[:, :, 1:], log_road[:, :, -1:]], dim=2)
+    depth = p * log_road + (1.0 - p) * below
+    return torch.cat([depth[:, :, :-1], log_road[:, :, -1:]], dim=2)
+
+
+def _stand_on_ground(p: torch.Tensor, log_road: torch.Tensor) -> torch.Tensor:
+    """Return the scan of :func:`vertical_world_log_depth` without a contact depth."""
     height = p.shape[2]
     cover = height
     # Nested: TorchScript skips the body of `if not torch.jit.is_scripting()`, not the right side of an `and`.
@@ -102,14 +124,21 @@ class VerticalWorld(nn.Module):
         camera_height_m: the height of the road below the camera.
         far_m: the prior's depth at and above the horizon.
         residual: add channel 0 as a residual score; False ignores it, so that depth is the vertical world's alone.
+        contact: where an upright pixel meets the road: ``"centre"``, at the centre of the first ground pixel below
+            it (half a row too low on average, so too near); ``"edge"``, at that pixel's top edge (the boundary
+            between the two rows: :func:`vertical_world_log_depth`'s ``log_contact``).
     """
 
     def __init__(self, min_depth_m: float, max_depth_m: float, camera_height_m: float, far_m: float,
-                 residual: bool = True) -> None:
+                 residual: bool = True, contact: str = "centre") -> None:
         super().__init__()
+        if contact not in CONTACTS:
+            raise ConfigError(f"model.vertical_contact: expected one of {', '.join(CONTACTS)}, got {contact!r}")
         self.min_depth_m, self.max_depth_m = float(min_depth_m), float(max_depth_m)
         self.camera_height_m, self.far_m = float(camera_height_m), float(far_m)
         self.residual = bool(residual)
+        self.contact = str(contact)
+        self.contact_edge = contact == "edge"
         # Keep the ground logit in eval mode too (recording_ground), for outputs that show the mask.
         self.record = False
         self.last_ground_logit: torch.Tensor | None = None
@@ -118,12 +147,17 @@ class VerticalWorld(nn.Module):
                   tilt: torch.Tensor | None = None) -> torch.Tensor:
         """Return the (B, 1, H, W) float32 log depth of the vertical world for the ground logits, over the level
         road or, with ``tilt`` (B, 2), over the tilted one of :func:`~fcndepth.models.camera.tilted_road_depth`."""
+        road = self._road(ground_logit, K, tilt, 0.0)
+        contact = torch.log(self._road(ground_logit, K, tilt, -0.5)) if self.contact_edge else None
+        return vertical_world_log_depth(torch.sigmoid(ground_logit.float()), torch.log(road), contact)
+
+    def _road(self, ground_logit: torch.Tensor, K: torch.Tensor | None, tilt: torch.Tensor | None,
+              row_offset: float) -> torch.Tensor:
+        """Return the (B, 1, H, W) road depth of the rays ``row_offset`` rows below each pixel's centre."""
         b, _, h, w = ground_logit.shape
         if tilt is None:
-            road = street_depth(K, b, h, w, self.camera_height_m, self.far_m, 0.0, ground_logit.device)
-        else:
-            road = tilted_road_depth(K, tilt, h, w, self.camera_height_m, self.far_m)
-        return vertical_world_log_depth(torch.sigmoid(ground_logit.float()), torch.log(road))
+            return street_depth(K, b, h, w, self.camera_height_m, self.far_m, 0.0, ground_logit.device, row_offset)
+        return tilted_road_depth(K, tilt, h, w, self.camera_height_m, self.far_m, row_offset)
 
     def forward(self, scores: torch.Tensor, K: torch.Tensor | None, tilt: torch.Tensor | None = None) -> torch.Tensor:
         """Return the (B, 1, H, W) float32 head score for ``scores`` (B, 2, H, W) (and the road's ``tilt``)."""
@@ -135,7 +169,8 @@ class VerticalWorld(nn.Module):
 
     def extra_repr(self) -> str:
         """Return the settings shown by ``print(model)``."""
-        return f"camera_height_m={self.camera_height_m}, far_m={self.far_m}, residual={self.residual}"
+        return (f"camera_height_m={self.camera_height_m}, far_m={self.far_m}, residual={self.residual}, "
+                f"contact={self.contact!r}")
 
 
 def pop_ground_logit(model: nn.Module) -> torch.Tensor | None:
@@ -208,6 +243,6 @@ def ground_loss(logit: torch.Tensor, class_id: torch.Tensor) -> torch.Tensor:
     return nn.functional.binary_cross_entropy_with_logits(logit.float(), target)
 
 
-__all__ = ["PRIOR_CLASSES", "TILT_SCALE", "VerticalWorld", "ground_loss", "ground_probability", "ground_target",
-           "pop_ground_logit", "pop_tilt", "recording_ground", "road_tilt_from_pose", "tilt_loss",
+__all__ = ["CONTACTS", "PRIOR_CLASSES", "TILT_SCALE", "VerticalWorld", "ground_loss", "ground_probability",
+           "ground_target", "pop_ground_logit", "pop_tilt", "recording_ground", "road_tilt_from_pose", "tilt_loss",
            "vertical_world_log_depth"]

@@ -44,6 +44,12 @@ def test_a_dense_scan_gives_the_true_mask_and_the_true_depth():
     assert pred[39, 5] == pytest.approx(CAM_H * 50 / 27, rel=1e-6)
     m = frame_metrics(pred, depth, valid, crop="none")
     assert m["delta1"] == 1.0 and m["abs_rel"] < 0.02
+    # The wall meets the road at v = 12 + 82.5 / 6 = 25.75; at the top edge of row 26 (v = 25.5) it reads 6.11 m.
+    edge = vertical_world_depth(mask, K, CAM_H, far_m=80.0, contact="edge")
+    np.testing.assert_allclose(edge[:26, 20:30], CAM_H * 50 / 13.5, rtol=1e-6)
+    np.testing.assert_allclose(edge[near], depth[near], rtol=1e-5)
+    with pytest.raises(ValueError, match="contact.*'top'"):
+        vertical_world_depth(mask, K, CAM_H, contact="top")
 
 
 def test_a_sparse_scan_labels_the_gaps_from_the_nearest_point_and_leaves_the_rows_above_it():

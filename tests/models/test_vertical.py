@@ -11,7 +11,7 @@ import torch
 from fcndepth.errors import ConfigError, DataError, ShapeError
 from fcndepth.flow.normalize import FlowNormalization
 from fcndepth.losses import LogRMSELoss
-from fcndepth.models.camera import street_depth
+from fcndepth.models.camera import street_depth, tilted_road_depth
 from fcndepth.models.fcn import DepthFCN
 from fcndepth.models.vertical import (
     PRIOR_CLASSES,
@@ -209,3 +209,53 @@ def test_without_the_residual_the_depth_is_the_vertical_world_alone():
         logit = net.up3(net.up2(net.up1(net.features(net.cues.append(x, K))[4])))[:, 1:2]
     expected = net.vertical.log_depth(logit, K).exp()
     assert torch.allclose(depth, expected, rtol=1e-4)
+
+
+def numpy_contact_recurrence(p: np.ndarray, a: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Row by row in float64: a ground pixel hands ``c`` up, keeps ``a``; the bottom row takes ``a``."""
+    handed = numpy_recurrence(p, c)
+    out = np.empty_like(a)
+    out[..., -1, :] = a[..., -1, :]
+    for y in range(a.shape[-2] - 1):
+        out[..., y, :] = p[..., y, :] * a[..., y, :] + (1 - p[..., y, :]) * handed[..., y + 1, :]
+    return out
+
+
+class TestContactAtTheEdge:
+    @pytest.mark.parametrize("height", [1, 2, 7, 33])
+    def test_matches_a_row_by_row_float64_loop(self, height):
+        g = np.random.default_rng(10 + height)
+        shape = (2, 1, height, 3)
+        p, a, c = g.uniform(0, 1, shape), g.normal(2, 1, shape), g.normal(2, 1, shape)
+        got = vertical_world_log_depth(*(torch.from_numpy(x) for x in (p, a, c))).numpy()
+        np.testing.assert_allclose(got, numpy_contact_recurrence(p, a, c), rtol=1e-12, atol=1e-12)
+
+    def test_the_road_through_a_rows_top_edge(self):
+        half = street_depth(K, 1, 16, 4, 1.65, 80.0, 0.0, torch.device("cpu"), -0.5)[0, 0, :, 0]
+        # Hand computation: row 12's top edge is at v = 11.5, 4 rows below c_y = 7.5: 1.65 * 40 / 4 = 16.5 m; row 8's
+        # top edge is on the horizon, capped at 80 m.
+        assert float(half[12]) == pytest.approx(16.5)
+        assert float(half[8]) == pytest.approx(80.0)
+        tilted = tilted_road_depth(K, torch.zeros(1, 2), 16, 4, 1.65, 80.0, -0.5)[0, 0, :, 0]
+        assert torch.allclose(tilted, half)
+
+    def test_a_wall_stands_where_its_lowest_row_meets_the_road(self):
+        net = small_vw(vertical_residual=False, vertical_contact="edge").eval()
+        logit = torch.full((1, 1, 16, 64), 30.0)
+        logit[..., 2:12, 10:20] = -30.0  # upright from row 2 down to row 11, on the road at row 12
+        depth = net.vertical.log_depth(logit, K).exp()
+        # Rows 11 and 12 meet at v = 11.5: 1.65 * 40 / (11.5 - 7.5) = 16.5 m (the pixel centre of row 12: 14.667 m).
+        assert torch.allclose(depth[0, 0, 2:12, 10:20], torch.full((10, 10), 16.5))
+        road = street_depth(K, 1, 16, 64, 1.65, 80.0, 0.0, torch.device("cpu"))
+        assert torch.allclose(depth[..., 12:, :], road[..., 12:, :])  # the ground keeps its own depth
+        assert torch.allclose(depth[..., :, 20:], road[..., :, 20:])
+
+    def test_torchscript_equals_eager(self):
+        net = small_vw(vertical_contact="edge").eval()
+        x = torch.rand(1, 5, 16, 64)
+        assert torch.allclose(torch.jit.script(net)(x, K), net(x, K))
+        assert "contact='edge'" in repr(net.vertical)
+
+    def test_an_unknown_contact_names_the_option(self):
+        with pytest.raises(ConfigError, match="model.vertical_contact.*centre, edge.*'top'"):
+            small_vw(vertical_contact="top")
