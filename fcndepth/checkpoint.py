@@ -74,6 +74,7 @@ NEUTRAL_KEYS = {
     "trainer": {"zoom_prob": 0.0, "max_zoom": 1.3, "image_drop_prob": 0.0, "ema_decay": None,
                 "ground_weight": 1.0, "tilt_weight": 0.0},
     "data": {"world.closed_street_fraction": 0.0, "world.approach_fraction": 0.0, "world.car_wheels": False,
+             "world.lane_car_density": 0.0,
              "ambient_occlusion": False},
 }
 

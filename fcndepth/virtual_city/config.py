@@ -19,7 +19,8 @@ from fcndepth.virtual_city.world import WorldConfig
 RENDERER_VERSION = 3
 # World options added after sets were rendered without them, with the value that changes nothing: left out of
 # the hash at that value, so those sets keep their folder name.
-NEUTRAL_WORLD = {"closed_street_fraction": 0.0, "approach_fraction": 0.0, "car_wheels": False}
+NEUTRAL_WORLD = {"closed_street_fraction": 0.0, "approach_fraction": 0.0, "car_wheels": False,
+                 "lane_car_density": 0.0}
 # Generator options added later in the same way: left out of the dataset key, and of a run's config hash
 # (fcndepth.checkpoint.config_hash), while residential_fraction is 0.
 RESIDENTIAL_KEYS = ("residential_fraction", "residential")

@@ -74,11 +74,16 @@ TYRE = np.full(3, 0.05)
 
 @one_instance
 def _car(prims: PrimitiveList, rng: np.random.Generator, road: _Road, along: float, across: float,
-         wheels: bool = False) -> None:
+         wheels: bool = False, heading: float = 0.0) -> None:
+    """Append a car at (along, across): facing along the road (``heading`` +1), against it (-1), or either way at
+    random (0, a parked car)."""
     length, width = rng.uniform(3.8, 4.8), rng.uniform(1.65, 1.9)
     body_h, cabin_h = rng.uniform(0.55, 0.8), rng.uniform(0.45, 0.65)
     clearance = 0.25
-    yaw = rng.normal(0.0, 0.03) + (np.pi if rng.random() < 0.5 else 0.0)
+    # The jitter is drawn before the direction, as in the cities made before ``heading`` existed.
+    jitter = rng.normal(0.0, 0.03)
+    reverse = rng.random() < 0.5 if heading == 0 else heading < 0
+    yaw = jitter + (np.pi if reverse else 0.0)
     paint = CAR_COLORS[rng.integers(len(CAR_COLORS))]
     road.box(prims, along, across, clearance + body_h / 2, length / 2, width / 2, body_h / 2, C.CAR, CAR_PAINT,
              paint, yaw=yaw)
@@ -196,3 +201,23 @@ def street_props(prims: PrimitiveList, rng: np.random.Generator, roads: RoadGrid
                 for sy in (-1.0, 1.0):
                     if rng.random() < 0.35:
                         _traffic_light(prims, rng, xc + sx * (xh + 0.5), yc + sy * (yh + 0.5))
+
+
+def lane_cars(prims: PrimitiveList, rng: np.random.Generator, roads: RoadGrid, cfg: WorldConfig,
+              closures: tuple[Closure, ...] = ()) -> None:
+    """Append cars standing in the driving lanes of every road of ``roads``: each lane, both directions, has a
+    slot every 6-9 m, away from the crossings and closed stretches, which holds a car heading the lane's way with
+    probability ``cfg.lane_car_density`` (lanes as :mod:`~fcndepth.virtual_city.trajectory` drives them:
+    right-hand traffic, lane ``k`` centred ``(k + 0.5)`` lane widths from the centre line)."""
+    lo, hi = -cfg.size_m / 2, cfg.size_m / 2
+    lanes = [*roads.x_lanes, *roads.y_lanes]
+    for road, n_lanes in zip(_roads(roads, closures), lanes):
+        for sign in (1.0, -1.0):
+            for lane in range(int(n_lanes)):
+                # Heading +along drives right of the centre line: +across on roads along y, -across along x.
+                across = (sign if road.along_y else -sign) * (lane + 0.5) * roads.lane_width_m
+                along = lo + rng.uniform(0, 9)
+                while along < hi:
+                    if not road.near_crossing(along, 4.0) and rng.random() < cfg.lane_car_density:
+                        _car(prims, rng, road, along, across, cfg.car_wheels, heading=sign)
+                    along += rng.uniform(6.0, 9.0)

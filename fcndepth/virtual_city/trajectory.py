@@ -16,6 +16,9 @@ import torch
 from fcndepth.virtual_city.world import World, blocks
 
 CAR_HEIGHT_M = 1.65
+# With cars standing in the lanes (world.lane_car_density), a car path ends at least this far behind any object
+# straight ahead: a KITTI camera sits about 2 m behind its car's front, and a driver stops a few metres short.
+CLEAR_AHEAD_M = 6.0
 
 
 def sample_intrinsics(rng: np.random.Generator, height: int, width: int, jitter: float = 0.03) -> np.ndarray:
@@ -167,12 +170,17 @@ def _drone(rng: np.random.Generator, world: World, duration_s: float) -> Traject
     return Trajectory("drone", params)
 
 
-def collides(world: World, traj: Trajectory, duration_s: float, margin_m: float) -> bool:
-    """Return True where the camera comes within ``margin_m`` of an object or the ground during the path."""
+def collides(world: World, traj: Trajectory, duration_s: float, margin_m: float, clear_ahead_m: float = 0.0) -> bool:
+    """Return True where the camera comes within ``margin_m`` of an object or the ground during the path, or of
+    an object on the straight line ``clear_ahead_m`` beyond its end (the bonnet and the gap to a car ahead)."""
     times = np.linspace(0.0, duration_s, max(2, int(duration_s * 20) + 1))
     pos = traj.positions(times)
     if (pos[:, 2] < 0.5).any():
         return True
+    if clear_ahead_m > 0:
+        step = pos[-1] - pos[-2]
+        step = step / max(float(np.linalg.norm(step)), 1e-9)
+        pos = np.concatenate([pos, pos[-1] + step * np.arange(1.0, clear_ahead_m + 0.5)[:, None]])
     pts = torch.as_tensor(pos, dtype=torch.float32)
     return bool(world.prims.contains(pts, margin_m).any())
 
@@ -184,9 +192,12 @@ def sample_trajectory(rng: np.random.Generator, world: World, duration_s: float,
     A drone that finds no free path in ``tries`` draws flies above the roofs instead.
     """
     make, margin = (_drone, 1.0) if drone else (_car, 0.4)
+    # A city with cars in its lanes keeps a car path's end that far behind the car ahead (none without them, so
+    # that the paths of older cities are the same).
+    ahead = CLEAR_AHEAD_M if not drone and world.config.lane_car_density > 0 else 0.0
     for _ in range(tries):
         traj = make(rng, world, duration_s)
-        if not collides(world, traj, duration_s, margin):
+        if not collides(world, traj, duration_s, margin, ahead):
             return traj
     traj = make(rng, world, duration_s)
     top = float((world.prims.center[:, 2] + world.prims.half[:, 2]).max()) if len(world.prims) else 10.0

@@ -59,6 +59,10 @@ class WorldConfig:
         car_wheels: give every parked car four wheels (dark ellipsoids below its body, part of the car), so that
             the road shows between them under the body; false: the body alone. Drawn from the car's own size, so
             the rest of the city is the same either way.
+        lane_car_density: probability that a slot of a driving lane (one every 6-9 m, both directions, away
+            from the crossings) holds a car standing in it, heading the lane's way: the traffic ahead and
+            oncoming that a driving camera sees (:func:`~fcndepth.virtual_city.props.lane_cars`). 0 draws nothing
+            (the city of older versions); car paths keep clear of these cars (``trajectory.collides``).
     """
 
     size_m: float = 640.0
@@ -75,6 +79,7 @@ class WorldConfig:
     closed_street_fraction: float = 0.0
     approach_fraction: float = 0.0
     car_wheels: bool = False
+    lane_car_density: float = 0.0
 
     def __post_init__(self) -> None:
         self.block_m = tuple(float(v) for v in self.block_m)
@@ -97,6 +102,7 @@ class WorldConfig:
             ("overhead_per_km", 0.0 <= self.overhead_per_km <= 50.0, "within [0, 50]"),
             ("closed_street_fraction", 0.0 <= self.closed_street_fraction <= 1.0, "within [0, 1]"),
             ("approach_fraction", 0.0 <= self.approach_fraction <= 1.0, "within [0, 1]"),
+            ("lane_car_density", 0.0 <= self.lane_car_density <= 1.0, "within [0, 1]"),
         ]
         for name, ok, expected in checks:
             if not ok:
@@ -402,7 +408,7 @@ def _closed_streets(prims: PrimitiveList, rng: np.random.Generator, roads: RoadG
 
 def generate_world(seed: int, cfg: WorldConfig | None = None) -> World:
     """Return the city that ``seed`` makes (the same seed and config always give the same city)."""
-    from fcndepth.virtual_city.props import street_props
+    from fcndepth.virtual_city.props import lane_cars, street_props
 
     cfg = cfg or WorldConfig()
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7C17]))
@@ -416,4 +422,7 @@ def generate_world(seed: int, cfg: WorldConfig | None = None) -> World:
     # Nothing is drawn without closed streets, so such a city is the one older versions made.
     closures = _closed_streets(prims, rng, roads, cfg) if cfg.closed_street_fraction > 0 else ()
     street_props(prims, rng, roads, cfg, closures)
+    # Drawn last, and not at all at density 0, so that the rest of the city is the same either way.
+    if cfg.lane_car_density > 0:
+        lane_cars(prims, rng, roads, cfg, closures)
     return World(seed=int(seed), config=cfg, prims=prims.freeze(), roads=roads, closures=closures)
