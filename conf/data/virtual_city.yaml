@@ -52,7 +52,8 @@ world:
   # Four wheels under every parked car's body (the road shows between them), drawn from the car's own size.
   car_wheels: false
   # Probability that a slot of a driving lane (one every 6-9 m) holds a car standing in it, heading the lane's
-  # way: traffic ahead and oncoming. Car paths end at least 6 m behind it. 0: none (the older cities).
+  # way: traffic ahead and oncoming. Car paths end at least 6 m behind it. 0: none (the older cities). At 0.15
+  # the long recipe reads the real road users better and the rest of the frame a little worse (docs/training.md).
   lane_car_density: 0.0
 # Share of sequences (drawn per sequence, from its own seed stream) whose city is a residential district: the
 # `world` options with `residential`'s on top. KITTI drives through such streets (houses, garages, fences close to
