@@ -24,8 +24,8 @@ from scipy import ndimage
 
 from eval.formulas import error_sums, metrics_from_sums
 from fcndepth.errors import ShapeError
-from fcndepth.models.camera import street_depth, tilted_road_depth
-from fcndepth.models.vertical import CONTACTS, ground_target, vertical_world_log_depth
+from fcndepth.models.camera import street_depth
+from fcndepth.models.vertical import CONTACTS, check_contact, ground_target, road_depths, vertical_world_log_depth
 
 METRICS = ("delta1", "abs_rel", "rmse", "si_log")
 
@@ -84,15 +84,10 @@ def fit_road_tilt(depth: np.ndarray, valid: np.ndarray, K: np.ndarray, camera_he
 def _log_roads(K: torch.Tensor, h: int, w: int, camera_height_m: float, far_m: float, contact: str,
                tilt: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
     """Return the float64 log depth of the road (level, or tilted by ``tilt``) and, for ``contact="edge"``, of the
-    road through the rows' top edges (:class:`fcndepth.models.vertical.VerticalWorld`'s contact), else None."""
-    def road(offset: float) -> torch.Tensor:
-        if tilt is None:
-            return street_depth(K, 1, h, w, camera_height_m, far_m, 0.0, torch.device("cpu"), offset).double()
-        return tilted_road_depth(K, tilt, h, w, camera_height_m, far_m, offset).double()
-
-    if contact not in CONTACTS:
-        raise ValueError(f"contact: expected one of {', '.join(CONTACTS)}, got {contact!r}")
-    return torch.log(road(0.0)), (torch.log(road(-0.5)) if contact == "edge" else None)
+    road through the rows' top edges (:func:`fcndepth.models.vertical.road_depths`), else None."""
+    check_contact(contact, "contact")
+    road, top = road_depths(K, tilt, 1, h, w, camera_height_m, far_m, contact == "edge", torch.device("cpu"))
+    return torch.log(road.double()), (None if top is None else torch.log(top.double()))
 
 
 def vertical_world_depth(ground: np.ndarray, K: np.ndarray, camera_height_m: float = 1.65,

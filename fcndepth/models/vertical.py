@@ -104,6 +104,26 @@ def _stand_on_ground(p: torch.Tensor, log_road: torch.Tensor) -> torch.Tensor:
     return b
 
 
+def check_contact(contact: str, option: str) -> None:
+    """Raise :class:`~fcndepth.errors.ConfigError` naming ``option`` unless ``contact`` is one of :data:`CONTACTS`."""
+    if contact not in CONTACTS:
+        raise ConfigError(f"{option}: expected one of {', '.join(CONTACTS)}, got {contact!r}")
+
+
+def road_depths(K: torch.Tensor | None, tilt: torch.Tensor | None, batch: int, height: int, width: int,
+                camera_height_m: float, far_m: float, edge: bool,
+                device: torch.device) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Return the (B, 1, H, W) float32 depth of the road through each pixel's centre, level or tilted by ``tilt``
+    (B, 2), and, with ``edge``, through each pixel's top edge (the contact ``"edge"`` hands up), else None."""
+    if tilt is None:
+        road = street_depth(K, batch, height, width, camera_height_m, far_m, 0.0, device)
+        top = street_depth(K, batch, height, width, camera_height_m, far_m, 0.0, device, -0.5) if edge else None
+    else:
+        road = tilted_road_depth(K, tilt, height, width, camera_height_m, far_m)
+        top = tilted_road_depth(K, tilt, height, width, camera_height_m, far_m, -0.5) if edge else None
+    return road, top
+
+
 def ground_target(class_id: torch.Tensor) -> torch.Tensor:
     """Return the float (B, 1, H, W) target of the ground logit: 1 where ``class_id`` takes the prior, else 0."""
     return torch.isin(class_id, torch.tensor(PRIOR_CLASSES, device=class_id.device)).float()
@@ -132,13 +152,11 @@ class VerticalWorld(nn.Module):
     def __init__(self, min_depth_m: float, max_depth_m: float, camera_height_m: float, far_m: float,
                  residual: bool = True, contact: str = "centre") -> None:
         super().__init__()
-        if contact not in CONTACTS:
-            raise ConfigError(f"model.vertical_contact: expected one of {', '.join(CONTACTS)}, got {contact!r}")
+        check_contact(contact, "model.vertical_contact")
         self.min_depth_m, self.max_depth_m = float(min_depth_m), float(max_depth_m)
         self.camera_height_m, self.far_m = float(camera_height_m), float(far_m)
         self.residual = bool(residual)
         self.contact = str(contact)
-        self.contact_edge = contact == "edge"
         # Keep the ground logit in eval mode too (recording_ground), for outputs that show the mask.
         self.record = False
         self.last_ground_logit: torch.Tensor | None = None
@@ -147,17 +165,11 @@ class VerticalWorld(nn.Module):
                   tilt: torch.Tensor | None = None) -> torch.Tensor:
         """Return the (B, 1, H, W) float32 log depth of the vertical world for the ground logits, over the level
         road or, with ``tilt`` (B, 2), over the tilted one of :func:`~fcndepth.models.camera.tilted_road_depth`."""
-        road = self._road(ground_logit, K, tilt, 0.0)
-        contact = torch.log(self._road(ground_logit, K, tilt, -0.5)) if self.contact_edge else None
-        return vertical_world_log_depth(torch.sigmoid(ground_logit.float()), torch.log(road), contact)
-
-    def _road(self, ground_logit: torch.Tensor, K: torch.Tensor | None, tilt: torch.Tensor | None,
-              row_offset: float) -> torch.Tensor:
-        """Return the (B, 1, H, W) road depth of the rays ``row_offset`` rows below each pixel's centre."""
         b, _, h, w = ground_logit.shape
-        if tilt is None:
-            return street_depth(K, b, h, w, self.camera_height_m, self.far_m, 0.0, ground_logit.device, row_offset)
-        return tilted_road_depth(K, tilt, h, w, self.camera_height_m, self.far_m, row_offset)
+        road, edge = road_depths(K, tilt, b, h, w, self.camera_height_m, self.far_m, self.contact == "edge",
+                                 ground_logit.device)
+        contact = None if edge is None else torch.log(edge)
+        return vertical_world_log_depth(torch.sigmoid(ground_logit.float()), torch.log(road), contact)
 
     def forward(self, scores: torch.Tensor, K: torch.Tensor | None, tilt: torch.Tensor | None = None) -> torch.Tensor:
         """Return the (B, 1, H, W) float32 head score for ``scores`` (B, 2, H, W) (and the road's ``tilt``)."""
@@ -243,6 +255,6 @@ def ground_loss(logit: torch.Tensor, class_id: torch.Tensor) -> torch.Tensor:
     return nn.functional.binary_cross_entropy_with_logits(logit.float(), target)
 
 
-__all__ = ["CONTACTS", "PRIOR_CLASSES", "TILT_SCALE", "VerticalWorld", "ground_loss", "ground_probability",
-           "ground_target", "pop_ground_logit", "pop_tilt", "recording_ground", "road_tilt_from_pose", "tilt_loss",
-           "vertical_world_log_depth"]
+__all__ = ["CONTACTS", "PRIOR_CLASSES", "TILT_SCALE", "VerticalWorld", "check_contact", "ground_loss",
+           "ground_probability", "ground_target", "pop_ground_logit", "pop_tilt", "recording_ground", "road_depths",
+           "road_tilt_from_pose", "tilt_loss", "vertical_world_log_depth"]

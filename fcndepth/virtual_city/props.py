@@ -20,6 +20,7 @@ from fcndepth.virtual_city.world import (
     PrimitiveList,
     RoadGrid,
     WorldConfig,
+    lane_centre_offset,
     one_instance,
     tree,
 )
@@ -208,14 +209,13 @@ def lane_cars(prims: PrimitiveList, rng: np.random.Generator, roads: RoadGrid, c
     """Append cars standing in the driving lanes of every road of ``roads``: each lane, both directions, has a
     slot every 6-9 m, away from the crossings and closed stretches, which holds a car heading the lane's way with
     probability ``cfg.lane_car_density`` (lanes as :mod:`~fcndepth.virtual_city.trajectory` drives them:
-    right-hand traffic, lane ``k`` centred ``(k + 0.5)`` lane widths from the centre line)."""
+    :func:`~fcndepth.virtual_city.world.lane_centre_offset`)."""
     lo, hi = -cfg.size_m / 2, cfg.size_m / 2
     lanes = [*roads.x_lanes, *roads.y_lanes]
     for road, n_lanes in zip(_roads(roads, closures), lanes):
         for sign in (1.0, -1.0):
             for lane in range(int(n_lanes)):
-                # Heading +along drives right of the centre line: +across on roads along y, -across along x.
-                across = (sign if road.along_y else -sign) * (lane + 0.5) * roads.lane_width_m
+                across = lane_centre_offset(lane, roads.lane_width_m, road.along_y, sign)
                 along = lo + rng.uniform(0, 9)
                 while along < hi:
                     if not road.near_crossing(along, 4.0) and rng.random() < cfg.lane_car_density:

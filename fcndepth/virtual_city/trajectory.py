@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from fcndepth.virtual_city.world import World, blocks
+from fcndepth.virtual_city.world import World, blocks, lane_centre_offset
 
 CAR_HEIGHT_M = 1.65
 # With cars standing in the lanes (world.lane_car_density), a car path ends at least this far behind any object
@@ -108,9 +108,7 @@ def _car_params(rng: np.random.Generator, start: np.ndarray, heading: np.ndarray
 
 def _lane_offset(rng: np.random.Generator, lanes: int, lane_width_m: float, along_y: bool, sign: float) -> float:
     """Return the across-road offset of a random lane for a car heading ``sign`` (right-hand traffic)."""
-    lane = int(rng.integers(0, lanes))
-    # Right-hand traffic: heading +axis drives right of the centre line.
-    return sign * (lane + 0.5) * lane_width_m if along_y else -sign * (lane + 0.5) * lane_width_m
+    return lane_centre_offset(int(rng.integers(0, lanes)), lane_width_m, along_y, sign)
 
 
 def _road_point(centre: float, across: float, along: float, along_y: bool) -> np.ndarray:

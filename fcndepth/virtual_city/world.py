@@ -262,6 +262,12 @@ class World:
     closures: tuple[Closure, ...] = ()
 
 
+def lane_centre_offset(lane: int, lane_width_m: float, along_y: bool, sign: float) -> float:
+    """Return the across-road offset of lane ``lane`` (0 nearest the centre line) for a car heading ``sign`` (+1:
+    towards +y on a road along y, towards +x on one along x) under right-hand traffic."""
+    return (sign if along_y else -sign) * (lane + 0.5) * lane_width_m
+
+
 def _road_lines(rng: np.random.Generator, cfg: WorldConfig) -> tuple[np.ndarray, ...]:
     """Return (centres, half widths, lanes, sidewalks) of parallel roads spanning the city."""
     half_size = cfg.size_m / 2
