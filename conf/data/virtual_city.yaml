@@ -19,7 +19,8 @@ frames_per_sequence: 20
 seed: 0
 # Share of sequences flown by a drone (large roll/pitch, altitude changes) instead of driven by a car. 0: the main
 # job's network (fcn_flow_vw, the vertical world) assumes a car camera 1.65 m above a level road, as KITTI's is;
-# 0.3 was the default before it (docs/training.md), and +experiment=sim2real keeps 0.2.
+# 0.3 was the default before it (docs/training.md), and is still the Python classes' default (GeneratorConfig,
+# VirtualCitySource). +experiment=sim2real is car-only too.
 drone_fraction: 0.0
 # Depth ground truth ends here: sky and farther surfaces have valid = False and depth = max_depth_m.
 max_depth_m: 200.0

@@ -6,6 +6,8 @@ to the world by :class:`_Road`, so one function serves roads along x and along y
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 
 from fcndepth.virtual_city import classes as C
@@ -161,6 +163,22 @@ def _roads(roads: RoadGrid, closures: tuple[Closure, ...] = ()) -> list[_Road]:
     return out
 
 
+def _slots(rng: np.random.Generator, road: _Road, lo: float, hi: float, first: float, step: tuple[float, float],
+           margin: float, p: float) -> Iterator[float]:
+    """Walk ``road`` from ``lo`` (plus a uniform draw up to ``first``) to ``hi`` in uniform ``step`` strides and
+    yield each slot farther than ``margin`` from its crossings and closed stretches that is taken, with
+    probability ``p``.
+
+    The caller builds its prop between two strides, so the random draws come in the order the cities were
+    generated with: start; then per slot "taken?" (only clear of the crossings), the prop's own draws, the stride.
+    """
+    along = lo + rng.uniform(0, first)
+    while along < hi:
+        if not road.near_crossing(along, margin) and rng.random() < p:
+            yield along
+        along += rng.uniform(*step)
+
+
 def street_props(prims: PrimitiveList, rng: np.random.Generator, roads: RoadGrid, cfg: WorldConfig,
                  closures: tuple[Closure, ...] = ()) -> None:
     """Append the street furniture of every road of ``roads`` to ``prims``, none inside a closed stretch."""
@@ -169,12 +187,8 @@ def street_props(prims: PrimitiveList, rng: np.random.Generator, roads: RoadGrid
         # Parked cars in the parking strips on both sides.
         if cfg.parking_width_m > 1.5:
             for side in (-1.0, 1.0):
-                along = lo + rng.uniform(0, 6)
-                while along < hi:
-                    if not road.near_crossing(along, 4.0) and rng.random() < cfg.parked_car_density:
-                        _car(prims, rng, road, along, side * (road.half - cfg.parking_width_m / 2 + 0.1),
-                             cfg.car_wheels)
-                    along += rng.uniform(5.8, 7.5)
+                for along in _slots(rng, road, lo, hi, 6.0, (5.8, 7.5), 4.0, cfg.parked_car_density):
+                    _car(prims, rng, road, along, side * (road.half - cfg.parking_width_m / 2 + 0.1), cfg.car_wheels)
         # Street lights, alternating sides.
         along, side = lo + rng.uniform(0, 20), 1.0
         while along < hi:
@@ -185,11 +199,8 @@ def street_props(prims: PrimitiveList, rng: np.random.Generator, roads: RoadGrid
         # Street trees in the sidewalk, if the road has them.
         if rng.random() < cfg.street_tree_density and road.sidewalk > 2.5:
             for side in (-1.0, 1.0):
-                along = lo + rng.uniform(0, 10)
-                while along < hi:
-                    if not road.near_crossing(along, 3.0) and rng.random() < 0.8:
-                        tree(prims, rng, *road.xy(along, side * (road.half + road.sidewalk * 0.6)))
-                    along += rng.uniform(8.0, 16.0)
+                for along in _slots(rng, road, lo, hi, 10.0, (8.0, 16.0), 3.0, 0.8):
+                    tree(prims, rng, *road.xy(along, side * (road.half + road.sidewalk * 0.6)))
         # Horizontal structures above the road.
         for _ in range(rng.poisson(cfg.overhead_per_km * cfg.size_m / 1000.0)):
             along = rng.uniform(lo + 20, hi - 20)
@@ -216,8 +227,5 @@ def lane_cars(prims: PrimitiveList, rng: np.random.Generator, roads: RoadGrid, c
         for sign in (1.0, -1.0):
             for lane in range(int(n_lanes)):
                 across = lane_centre_offset(lane, roads.lane_width_m, road.along_y, sign)
-                along = lo + rng.uniform(0, 9)
-                while along < hi:
-                    if not road.near_crossing(along, 4.0) and rng.random() < cfg.lane_car_density:
-                        _car(prims, rng, road, along, across, cfg.car_wheels, heading=sign)
-                    along += rng.uniform(6.0, 9.0)
+                for along in _slots(rng, road, lo, hi, 9.0, (6.0, 9.0), 4.0, cfg.lane_car_density):
+                    _car(prims, rng, road, along, across, cfg.car_wheels, heading=sign)

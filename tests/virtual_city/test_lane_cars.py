@@ -13,6 +13,7 @@ from fcndepth.errors import ConfigError
 from fcndepth.virtual_city import classes as C
 from fcndepth.virtual_city import world as W
 from fcndepth.virtual_city.config import GeneratorConfig
+from fcndepth.virtual_city.props import _Road, _slots
 from fcndepth.virtual_city.trajectory import CLEAR_AHEAD_M, sample_trajectory
 
 CITY = W.WorldConfig(size_m=200.0, lanes_per_direction=(1, 2))
@@ -106,3 +107,32 @@ class TestLaneCars:
     def test_bad_density_names_the_option(self):
         with pytest.raises(ConfigError, match="world.lane_car_density"):
             W.WorldConfig(lane_car_density=1.5)
+
+
+class TestSlots:
+    """The slot walker that places parked cars, street trees and lane cars along a road."""
+
+    def test_slots_against_a_replay_of_the_draws(self):
+        # One crossing road at 0 (half extent 10 m incl. sidewalk) and a closed stretch 40-50 m; margin 4 m.
+        road = _Road(True, 0.0, 6.0, 3.0, [(0.0, 10.0)], [(40.0, 50.0)])
+        rng, ref = np.random.default_rng(3), np.random.default_rng(3)
+        got = []
+        for along in _slots(rng, road, -60.0, 60.0, 9.0, (6.0, 9.0), 4.0, 0.5):
+            got.append(along)
+            rng.random()  # a prop's own draw, between "taken?" and the stride
+        want, along = [], -60.0 + ref.uniform(0, 9.0)
+        while along < 60.0:
+            clear = abs(along) >= 14.0 and not 36.0 < along < 54.0
+            if clear and ref.random() < 0.5:
+                want.append(along)
+                ref.random()
+            along += ref.uniform(6.0, 9.0)
+        assert got == want and len(want) >= 3
+        assert all(abs(a) >= 14.0 and not 36.0 < a < 54.0 for a in got)
+        assert rng.random() == ref.random()  # the same number of draws, so later props see the same stream
+
+    def test_every_clear_slot_is_taken_at_one_and_none_at_zero(self):
+        road = _Road(False, 0.0, 6.0, 3.0, [])
+        full = list(_slots(np.random.default_rng(0), road, 0.0, 100.0, 0.0, (5.0, 5.0), 1.0, 1.0))
+        assert full == pytest.approx([5.0 * k for k in range(20)])
+        assert list(_slots(np.random.default_rng(0), road, 0.0, 100.0, 0.0, (5.0, 5.0), 1.0, 0.0)) == []
