@@ -40,6 +40,7 @@ from omegaconf import DictConfig, OmegaConf
 from fcndepth.errors import CheckpointError
 from fcndepth.io.atomic import atomic_path, write_failure_reason
 from fcndepth.options import load, options
+from fcndepth.virtual_city.neutral import NEUTRAL_GENERATOR, NEUTRAL_WORLD, RESIDENTIAL_KEYS
 
 log = logging.getLogger(__name__)
 
@@ -61,8 +62,6 @@ META_KEYS = (
 # the number of loader workers, the resume and overwrite switches) may differ between a run and its resumption.
 HASHED_SECTIONS = ("model", "data", "flow", "flow_input", "loss", "augment", "trainer", "seed")
 UNHASHED_TRAINER_KEYS = ("resume", "overwrite", "num_workers", "progress", "checkpoint_every_steps")
-# fcndepth.virtual_city.config.RESIDENTIAL_KEYS, kept here so that this module does not import the renderer.
-RESIDENTIAL_DATA_KEYS = ("residential_fraction", "residential")
 UNHASHED_DATA_KEYS = ("root", "cache_dir", "data_dir", "workers", "num_workers", "device", "auto_prepare")
 # Options added after runs were trained without them, with the value that changes nothing: a key holding it is
 # left out of the hash, so a run started before the option existed still resumes with the newer yaml.
@@ -73,9 +72,7 @@ NEUTRAL_KEYS = {
               "vertical_contact": "centre"},
     "trainer": {"zoom_prob": 0.0, "max_zoom": 1.3, "image_drop_prob": 0.0, "ema_decay": None,
                 "ground_weight": 1.0, "tilt_weight": 0.0},
-    "data": {"world.closed_street_fraction": 0.0, "world.approach_fraction": 0.0, "world.car_wheels": False,
-             "world.lane_car_density": 0.0,
-             "ambient_occlusion": False},
+    "data": {**{f"world.{k}": v for k, v in NEUTRAL_WORLD.items()}, **NEUTRAL_GENERATOR},
 }
 
 
@@ -112,7 +109,7 @@ def config_hash(cfg: DictConfig | Mapping[str, Any], exclude: tuple[str, ...] = 
         picked["data"] = {k: v for k, v in picked["data"].items() if k not in UNHASHED_DATA_KEYS}
         # The residential districts' options change nothing while their share is 0: both out, as NEUTRAL_KEYS.
         if not picked["data"].get("residential_fraction"):
-            picked["data"] = {k: v for k, v in picked["data"].items() if k not in RESIDENTIAL_DATA_KEYS}
+            picked["data"] = {k: v for k, v in picked["data"].items() if k not in RESIDENTIAL_KEYS}
     for section, neutral in NEUTRAL_KEYS.items():
         if isinstance(picked.get(section), dict):
             picked[section] = _drop_neutral(picked[section], neutral)

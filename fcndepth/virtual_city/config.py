@@ -11,21 +11,13 @@ import numpy as np
 
 from fcndepth.errors import ConfigError
 from fcndepth.virtual_city.effects import EffectsConfig
+from fcndepth.virtual_city.neutral import NEUTRAL_GENERATOR, NEUTRAL_WORLD, RESIDENTIAL_KEYS
 from fcndepth.virtual_city.render import check_resolution
 from fcndepth.virtual_city.world import WorldConfig
 
 # Bump when the renderer's output changes for the same config, so stale folders are never reused
 # (3: instance/*.png, the object instance ids, written beside the class ids).
 RENDERER_VERSION = 3
-# World options added after sets were rendered without them, with the value that changes nothing: left out of
-# the hash at that value, so those sets keep their folder name.
-NEUTRAL_WORLD = {"closed_street_fraction": 0.0, "approach_fraction": 0.0, "car_wheels": False,
-                 "lane_car_density": 0.0}
-# Generator options added later in the same way: left out of the dataset key, and of a run's config hash
-# (fcndepth.checkpoint.config_hash), while residential_fraction is 0.
-RESIDENTIAL_KEYS = ("residential_fraction", "residential")
-# Renderer options added later, with the value that changes nothing: left out of the dataset key at that value.
-NEUTRAL_GENERATOR = {"ambient_occlusion": False}
 
 
 @dataclass
