@@ -69,7 +69,7 @@ UNHASHED_DATA_KEYS = ("root", "cache_dir", "data_dir", "workers", "num_workers",
 NEUTRAL_KEYS = {
     "model": {"road_anchor": False, "norm": "none", "style_aug": "none", "style_aug_p": 0.5,
               "vertical_world": False, "vertical_residual": True, "vertical_tilt": False,
-              "vertical_contact": "centre"},
+              "vertical_contact": "centre", "vertical_sky": False},
     "trainer": {"zoom_prob": 0.0, "max_zoom": 1.3, "image_drop_prob": 0.0, "ema_decay": None,
                 "ground_weight": 1.0, "tilt_weight": 0.0},
     "data": {**{f"world.{k}": v for k, v in NEUTRAL_WORLD.items()}, **NEUTRAL_GENERATOR},

@@ -29,3 +29,7 @@ vertical_tilt: false
 # Where an upright pixel meets the road: centre (of the first ground pixel below it) | edge (that pixel's top edge,
 # half a row higher: where the two rows meet; fcndepth.models.vertical.VerticalWorld).
 vertical_contact: centre
+# A separate sky score (docs/models.md): the ground logit means ground alone, and each pixel takes the far depth
+# with its own sky probability, so that an upright surface the network is unsure of does not fade to far with its
+# height. false: sky and ground are one "takes the prior" score.
+vertical_sky: false

@@ -91,6 +91,10 @@ class DepthFCN(Encoder):
         vertical_contact: with ``vertical_world``, where an upright pixel meets the road: ``"centre"``, at the
             centre of the first ground pixel below it; ``"edge"``, at that pixel's top edge
             (:class:`~fcndepth.models.vertical.VerticalWorld`).
+        vertical_sky: with ``vertical_world``, a third score, the sky's logit: the ground logit then means ground
+            alone, its scan stops where the road lies beyond ``ground_prior_far_m``, and each pixel takes that far
+            depth with its own sky probability, so that a wall the network is unsure of does not fade to the far
+            depth with its height (:class:`~fcndepth.models.vertical.VerticalWorld`'s ``sky``).
 
     The camera options live in ``self.cues`` (:class:`~fcndepth.models.camera.CameraCues`, shared with
     :class:`~fcndepth.models.fast.FastDepthFCN`).
@@ -132,11 +136,14 @@ class DepthFCN(Encoder):
         vertical_residual: bool = True,
         vertical_tilt: bool = False,
         vertical_contact: str = "centre",
+        vertical_sky: bool = False,
     ) -> None:
         if vertical_world and ground_prior:
             raise ConfigError("model.vertical_world replaces model.ground_prior: set ground_prior: false")
         if vertical_tilt and not vertical_world:
             raise ConfigError("model.vertical_tilt tilts the vertical world's road: set model.vertical_world: true")
+        if vertical_sky and not vertical_world:
+            raise ConfigError("model.vertical_sky is a score of the vertical world: set model.vertical_world: true")
         in_channels = input_channels(str(inputs))
         min_depth_m, max_depth_m = check_depth_range(min_depth_m, max_depth_m, "model")
         cues = CameraCues(min_depth_m, max_depth_m, camera_channels, camera_height_m, ground_prior,
@@ -160,9 +167,10 @@ class DepthFCN(Encoder):
         self.up2 = nn.Sequential(upconv(d1 + extra3, d2, 2), *norm_layer(self.norm, d2, False),
                                  nn.ReLU(inplace=True))
         self.vertical_world = bool(vertical_world)
-        self.up3 = upconv(d2 + extra2, 2 if self.vertical_world else 1, 4)
+        self.vertical_sky = bool(vertical_sky)
+        self.up3 = upconv(d2 + extra2, (3 if self.vertical_sky else 2) if self.vertical_world else 1, 4)
         self.vertical = VerticalWorld(self.min_depth_m, self.max_depth_m, camera_height_m, ground_prior_far_m,
-                                      residual=vertical_residual, contact=vertical_contact)
+                                      residual=vertical_residual, contact=vertical_contact, sky=self.vertical_sky)
         # The road's tilt (roll and pitch of the camera over it) from the bottleneck's mean, zero at initialisation.
         self.vertical_tilt, self.max_tilt = bool(vertical_tilt), MAX_TILT
         self.last_tilt: torch.Tensor | None = None
@@ -179,6 +187,8 @@ class DepthFCN(Encoder):
         if self.vertical_world:
             with torch.no_grad():
                 self.up3.bias[1] = INITIAL_GROUND_LOGIT
+                if self.vertical_sky:
+                    self.up3.bias[2] = -INITIAL_GROUND_LOGIT  # s = 0.05: the untrained head sees no sky
         self.reads_K = self.cues.reads_K or self.vertical_world
 
     def forward(self, x: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:
@@ -221,6 +231,6 @@ class DepthFCN(Encoder):
         return (
             f"inputs={self.inputs!r}, widths={self.widths}, decoder_widths={self.decoder_widths}, skip={self.skip}, "
             f"norm={self.norm!r}, style_aug={self.style.mode!r}, vertical_world={self.vertical_world}, "
-            f"vertical_tilt={self.vertical_tilt}, "
+            f"vertical_tilt={self.vertical_tilt}, vertical_sky={self.vertical_sky}, "
             f"depth_range_m=({self.min_depth_m}, {self.max_depth_m})"
         )

@@ -28,6 +28,7 @@ initialisation) and the logit of ``p``, which the trainer also supervises with t
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -41,6 +42,8 @@ from fcndepth.virtual_city import classes as C
 # Classes whose pixels take the prior (the road's depth below the horizon, far above it): every class that is not an
 # obstacle (ground, road, sidewalk, sky).
 PRIOR_CLASSES = tuple(k for k in range(C.NUM_CLASSES) if k not in C.OBSTACLE_CLASSES)
+# Classes of the ground itself (the prior's classes without the sky): the ground logit's target with a sky channel.
+GROUND_CLASSES = tuple(k for k in PRIOR_CLASSES if k != C.SKY)
 # Where an upright pixel meets the road (VerticalWorld's contact, model.vertical_contact).
 CONTACTS = ("centre", "edge")
 # The ground logit's initial bias: p = sigmoid(3) = 0.95 everywhere, so the untrained head is near the flat road.
@@ -130,9 +133,10 @@ def ground_target(class_id: torch.Tensor) -> torch.Tensor:
 
 
 class VerticalWorld(nn.Module):
-    """Turn the network's two last scores into the head's depth score over the vertical world.
+    """Turn the network's two (or three) last scores into the head's depth score over the vertical world.
 
-    Channel 0 is a residual score, channel 1 the logit of ``p`` (the pixel takes the prior). The depth of
+    Channel 0 is a residual score, channel 1 the logit of ``p`` (the pixel takes the prior); with ``sky``, channel 2
+    the logit of ``s`` (the pixel is sky), and ``p`` means ground only. The depth of
     :func:`vertical_world_log_depth` over the flat road of K and ``camera_height_m`` (``far_m`` at and above the
     horizon) is turned into the score :class:`~fcndepth.models.layers.LogDepthHead` maps to it, and the residual is
     added, as with the flat-road prior. In training mode (eager) the ground logit of the last call is kept in
@@ -147,46 +151,66 @@ class VerticalWorld(nn.Module):
         contact: where an upright pixel meets the road: ``"centre"``, at the centre of the first ground pixel below
             it (half a row too low on average, so too near); ``"edge"``, at that pixel's top edge (the boundary
             between the two rows: :func:`vertical_world_log_depth`'s ``log_contact``).
+        sky: a separate sky score. Without it sky and ground are one class, "takes the prior", whose depth above the
+            horizon is ``far_m``; the scan then compounds a small ``p`` row after row, so that an upright surface
+            the network is not sure of fades to ``far_m`` with its height (a tall wall called sky with p = 0.05 a
+            row keeps a quarter of its contact's weight 27 rows up). With it the scan runs over the ground's
+            probability alone, only where the road lies nearer than ``far_m``, and each pixel then takes ``far_m``
+            with its own sky probability: ``L = s ln(far_m) + (1 - s) scan(p)``, nothing carried between rows.
     """
 
     def __init__(self, min_depth_m: float, max_depth_m: float, camera_height_m: float, far_m: float,
-                 residual: bool = True, contact: str = "centre") -> None:
+                 residual: bool = True, contact: str = "centre", sky: bool = False) -> None:
         super().__init__()
         check_contact(contact, "model.vertical_contact")
         self.min_depth_m, self.max_depth_m = float(min_depth_m), float(max_depth_m)
         self.camera_height_m, self.far_m = float(camera_height_m), float(far_m)
         self.residual = bool(residual)
         self.contact = str(contact)
+        self.sky = bool(sky)
         # Keep the ground logit in eval mode too (recording_ground), for outputs that show the mask.
         self.record = False
         self.last_ground_logit: torch.Tensor | None = None
 
     def log_depth(self, ground_logit: torch.Tensor, K: torch.Tensor | None,
-                  tilt: torch.Tensor | None = None) -> torch.Tensor:
+                  tilt: torch.Tensor | None = None, sky_logit: torch.Tensor | None = None) -> torch.Tensor:
         """Return the (B, 1, H, W) float32 log depth of the vertical world for the ground logits, over the level
-        road or, with ``tilt`` (B, 2), over the tilted one of :func:`~fcndepth.models.camera.tilted_road_depth`."""
+        road or, with ``tilt`` (B, 2), over the tilted one of :func:`~fcndepth.models.camera.tilted_road_depth`;
+        with ``sky_logit`` (B, 1, H, W), the ground's scan where the road lies nearer than ``far_m``, blended
+        with ``far_m`` pixel by pixel by the sky's probability."""
         b, _, h, w = ground_logit.shape
         road, edge = road_depths(K, tilt, b, h, w, self.camera_height_m, self.far_m, self.contact == "edge",
                                  ground_logit.device)
         contact = None if edge is None else torch.log(edge)
-        return vertical_world_log_depth(torch.sigmoid(ground_logit.float()), torch.log(road), contact)
+        p = torch.sigmoid(ground_logit.float())
+        if sky_logit is None:
+            return vertical_world_log_depth(p, torch.log(road), contact)
+        depth = vertical_world_log_depth(p * (road < self.far_m).float(), torch.log(road), contact)
+        s = torch.sigmoid(sky_logit.float())
+        return s * math.log(self.far_m) + (1.0 - s) * depth
 
     def forward(self, scores: torch.Tensor, K: torch.Tensor | None, tilt: torch.Tensor | None = None) -> torch.Tensor:
-        """Return the (B, 1, H, W) float32 head score for ``scores`` (B, 2, H, W) (and the road's ``tilt``)."""
+        """Return the (B, 1, H, W) float32 head score for ``scores`` (B, 2, H, W), or (B, 3, H, W) with ``sky``
+        (and the road's ``tilt``)."""
         residual, ground_logit = scores[:, :1].float(), scores[:, 1:2].float()
+        sky_logit: torch.Tensor | None = None
+        if self.sky:
+            sky_logit = scores[:, 2:3].float()
         if (self.training or self.record) and not torch.jit.is_scripting():
-            self.last_ground_logit = ground_logit
-        score = log_depth_score(self.log_depth(ground_logit, K, tilt), self.min_depth_m, self.max_depth_m)
+            self.last_ground_logit = scores[:, 1:].float()
+        score = log_depth_score(self.log_depth(ground_logit, K, tilt, sky_logit), self.min_depth_m,
+                                self.max_depth_m)
         return score + residual if self.residual else score
 
     def extra_repr(self) -> str:
         """Return the settings shown by ``print(model)``."""
         return (f"camera_height_m={self.camera_height_m}, far_m={self.far_m}, residual={self.residual}, "
-                f"contact={self.contact!r}")
+                f"contact={self.contact!r}, sky={self.sky}")
 
 
 def pop_ground_logit(model: nn.Module) -> torch.Tensor | None:
-    """Return (and forget) the ground logit of ``model``'s last training call, or None if it has no vertical world."""
+    """Return (and forget) the ground logit (B, 1, H, W) of ``model``'s last training call, with the sky logit as a
+    second channel where the vertical world has a sky channel, or None if it has no vertical world."""
     for module in model.modules():
         if isinstance(module, VerticalWorld) and module.last_ground_logit is not None:
             logit, module.last_ground_logit = module.last_ground_logit, None
@@ -210,9 +234,16 @@ def recording_ground(model: nn.Module) -> Iterator[None]:
 
 def ground_probability(model: nn.Module) -> torch.Tensor | None:
     """Return (and forget) the (B, 1, H, W) float32 probability that each pixel takes the prior (ground or sky) of
-    ``model``'s last recorded call, or None if it has no vertical world (:func:`recording_ground`)."""
+    ``model``'s last recorded call, or None if it has no vertical world (:func:`recording_ground`); with a sky
+    channel, ``s + (1 - s) p``."""
     logit = pop_ground_logit(model)
-    return None if logit is None else torch.sigmoid(logit.detach().float())
+    if logit is None:
+        return None
+    prob = torch.sigmoid(logit.detach().float())
+    if prob.shape[1] == 1:
+        return prob
+    ground, sky = prob[:, :1], prob[:, 1:2]
+    return sky + (1.0 - sky) * ground
 
 
 # The tilt error (radians) at which tilt_loss turns from quadratic to linear: 0.01 is 0.57 degrees, about 2.5 rows
@@ -250,11 +281,16 @@ def tilt_loss(tilt: torch.Tensor, target: torch.Tensor, max_tilt: float) -> torc
 
 
 def ground_loss(logit: torch.Tensor, class_id: torch.Tensor) -> torch.Tensor:
-    """Return the mean binary cross-entropy of the ground ``logit`` (B, 1, H, W) against ``class_id``'s target."""
-    target = ground_target(class_id)
-    return nn.functional.binary_cross_entropy_with_logits(logit.float(), target)
+    """Return the mean binary cross-entropy of the ground ``logit`` (B, 1, H, W) against ``class_id``'s target
+    (:func:`ground_target`); for (B, 2, H, W), ground and sky logits (:func:`pop_ground_logit`), the sum of the
+    ground's against :data:`GROUND_CLASSES` and the sky's against the sky class."""
+    bce = nn.functional.binary_cross_entropy_with_logits
+    if logit.shape[1] == 1:
+        return bce(logit.float(), ground_target(class_id))
+    ground = torch.isin(class_id, torch.tensor(GROUND_CLASSES, device=class_id.device)).float()
+    return bce(logit[:, :1].float(), ground) + bce(logit[:, 1:2].float(), (class_id == C.SKY).float())
 
 
-__all__ = ["CONTACTS", "PRIOR_CLASSES", "TILT_SCALE", "VerticalWorld", "check_contact", "ground_loss",
+__all__ = ["CONTACTS", "GROUND_CLASSES", "PRIOR_CLASSES", "TILT_SCALE", "VerticalWorld", "check_contact", "ground_loss",
            "ground_probability", "ground_target", "pop_ground_logit", "pop_tilt", "recording_ground", "road_depths",
            "road_tilt_from_pose", "tilt_loss", "vertical_world_log_depth"]

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from fcndepth.checkpoint import config_hash
 from fcndepth.errors import ConfigError, DataError, ShapeError
 from fcndepth.flow.normalize import FlowNormalization
 from fcndepth.losses import LogRMSELoss
@@ -16,8 +17,10 @@ from fcndepth.models.fcn import DepthFCN
 from fcndepth.models.vertical import (
     PRIOR_CLASSES,
     ground_loss,
+    ground_probability,
     ground_target,
     pop_ground_logit,
+    recording_ground,
     vertical_world_log_depth,
 )
 from fcndepth.training.settings import TrainerSettings
@@ -136,8 +139,8 @@ class TestHead:
 
 
 class TestTrainerTerm:
-    def trainer(self, tmp_path, weight):
-        trainer = Trainer(model=small_vw(), loss_fn=LogRMSELoss(0.5, 200.0),
+    def trainer(self, tmp_path, weight, **model_kw):
+        trainer = Trainer(model=small_vw(**model_kw), loss_fn=LogRMSELoss(0.5, 200.0),
                        settings=TrainerSettings(epochs=1, batch_size=2, optimizer="adam", lr=1e-3, precision="fp32",
                                                 progress=False, ground_weight=weight),
                        flow_backend=ZeroFlow(), flow_norm=FlowNormalization(), device=torch.device("cpu"),
@@ -259,3 +262,114 @@ class TestContactAtTheEdge:
     def test_an_unknown_contact_names_the_option(self):
         with pytest.raises(ConfigError, match="model.vertical_contact.*centre, edge.*'top'"):
             small_vw(vertical_contact="top")
+
+
+def numpy_sky_world(g: np.ndarray, s: np.ndarray, road: np.ndarray, far: float) -> np.ndarray:
+    """Float64, row by row: the ground's scan where the road lies nearer than ``far``, then ``far`` blended in pixel
+    by pixel with the sky's probability."""
+    ground = np.where(road < far, g, 0.0)
+    return s * np.log(far) + (1 - s) * numpy_recurrence(ground, np.log(road))
+
+
+def logit(q: float) -> float:
+    return float(np.log(q / (1 - q)))
+
+
+class TestSkyChannel:
+    """``model.vertical_sky``: a third score, the sky's, that does not compound row after row."""
+
+    def test_matches_a_row_by_row_float64_loop(self):
+        net = small_vw(vertical_residual=False, vertical_sky=True).eval()
+        g = np.random.default_rng(4)
+        zg, zs = g.normal(0, 2, (2, 1, 16, 64)), g.normal(-1, 2, (2, 1, 16, 64))
+        got = net.vertical.log_depth(torch.from_numpy(zg).float(), K.expand(2, 3, 3),
+                                     sky_logit=torch.from_numpy(zs).float())
+        road = street_depth(K.expand(2, 3, 3), 2, 16, 64, 1.65, 80.0, 0.0, torch.device("cpu")).double().numpy()
+        sig = lambda z: 1 / (1 + np.exp(-z))  # noqa: E731
+        want = numpy_sky_world(sig(zg), sig(zs), road, 80.0)
+        np.testing.assert_allclose(got.numpy(), want, rtol=1e-5, atol=1e-5)
+
+    def test_an_unsure_wall_keeps_its_contact_all_the_way_up(self):
+        # A wall from row 0 down to row 11 on the road at row 12 (14.667 m), which the network calls sky with 5 %.
+        net = small_vw(vertical_residual=False, vertical_sky=True).eval()
+        ground = torch.full((1, 1, 16, 64), 30.0)
+        ground[..., :12, :] = -30.0
+        sky = torch.full((1, 1, 16, 64), -30.0)
+        sky[..., :12, :] = logit(0.05)
+        depth = net.vertical.log_depth(ground, K, sky_logit=sky).exp()[0, 0, :12, 0]
+        # Hand computation: every wall row is exp(0.05 ln 80 + 0.95 ln 14.667) = 16.02 m.
+        contact = np.log(1.65 * 40 / 4.5)
+        assert torch.allclose(depth, torch.full((12,), float(np.exp(0.05 * np.log(80) + 0.95 * contact))))
+        # One "takes the prior" score of 5 % a row fades the wall's top towards the road's depth in each row, 80 m
+        # above the horizon: 0.95^12 of the contact's weight is left at row 0.
+        one = small_vw(vertical_residual=False).eval().vertical
+        top = float(one.log_depth(torch.where(ground > 0, ground, logit(0.05)), K).exp()[0, 0, 0, 0])
+        road = street_depth(K, 1, 16, 64, 1.65, 80.0, 0.0, torch.device("cpu"))[0, 0, :, 0].double().numpy()
+        p = np.where(np.arange(16) < 12, 0.05, 1.0).reshape(16, 1)
+        assert top == pytest.approx(float(np.exp(numpy_recurrence(p, np.log(road).reshape(16, 1))[0, 0])), rel=1e-4)
+        assert top > 25.0 > 17.0 > float(depth[0])
+
+    def test_ground_above_the_horizon_is_not_ground(self):
+        # Rows 0-7 lie above the horizon (c_y = 7.5): a ground score there cannot place the road; the wall above it
+        # keeps its contact at row 12.
+        net = small_vw(vertical_residual=False, vertical_sky=True).eval()
+        ground = torch.full((1, 1, 16, 64), 30.0)
+        ground[..., :12, :] = -30.0
+        ground[..., 3, :] = 30.0
+        sky = torch.full((1, 1, 16, 64), -30.0)
+        depth = net.vertical.log_depth(ground, K, sky_logit=sky).exp()[0, 0, :12, 0]
+        assert torch.allclose(depth, torch.full((12,), 1.65 * 40 / 4.5))
+        old = net.vertical.log_depth(ground, K).exp()[0, 0, :4, 0]  # without a sky score: row 3 takes 80 m
+        assert torch.allclose(old, torch.full((4,), 80.0))
+
+    def test_the_loss_is_the_sum_of_two_cross_entropies(self):
+        z = torch.tensor([[[[2.0, -1.0, 0.5, -3.0]], [[-2.0, 1.5, 0.3, -0.7]]]])  # (1, 2, 1, 4): ground, sky
+        ids = torch.tensor([[[[C.ROAD, C.CAR, C.SKY, C.SIDEWALK]]]])
+        bce = lambda z, t: np.mean(np.log1p(np.exp(-z)) * t + np.log1p(np.exp(z)) * (1 - t))  # noqa: E731
+        zz = z.double().numpy()[0, :, 0]
+        expected = bce(zz[0], np.array([1.0, 0.0, 0.0, 1.0])) + bce(zz[1], np.array([0.0, 0.0, 1.0, 0.0]))
+        assert float(ground_loss(z, ids)) == pytest.approx(expected, rel=1e-6)
+
+    def test_the_untrained_head_is_near_the_flat_road_and_keeps_both_logits(self):
+        net = small_vw(vertical_sky=True)
+        x = torch.rand(2, 5, 16, 64)
+        log_depth = torch.log(net(x, K.expand(2, 3, 3)).detach())
+        road = torch.log(street_depth(K.expand(2, 3, 3), 2, 16, 64, 1.65, 80.0, 0.0, torch.device("cpu")))
+        # Below the horizon the road (ground 95 %); above it, sky 5 % over the nearest road row within 80 m below the
+        # horizon, row 9 (44 m at this coarse K; about 73 m at KITTI's 128 x 416).
+        assert float((log_depth[..., 9:, :] - road[..., 9:, :]).abs().median()) < 0.1
+        above = 0.05 * np.log(80.0) + 0.95 * float(road[0, 0, 9, 0])
+        assert float((log_depth[..., :9, :] - above).abs().median()) < 0.1
+        logits = pop_ground_logit(net)
+        assert logits.shape == (2, 2, 16, 64)
+        assert float(logits[:, 0].mean()) == pytest.approx(3.0, abs=0.05)
+        assert float(logits[:, 1].mean()) == pytest.approx(-3.0, abs=0.05)
+
+    def test_the_mask_picture_takes_sky_or_ground(self):
+        net = small_vw(vertical_sky=True).eval()
+        with recording_ground(net):
+            net.vertical(torch.tensor([0.0, logit(0.2), logit(0.5)]).view(1, 3, 1, 1).expand(1, 3, 16, 64), K)
+            prob = ground_probability(net)
+        assert torch.allclose(prob, torch.full((1, 1, 16, 64), 0.5 + 0.5 * 0.2))
+
+    def test_torchscript_equals_eager_and_the_trainer_steps(self, tmp_path):
+        net = small_vw(vertical_sky=True).eval()
+        x = torch.rand(1, 5, 16, 64)
+        assert torch.allclose(torch.jit.script(net)(x, K), net(x, K))
+        assert "sky=True" in repr(net.vertical) and net.up3.out_channels == 3
+        step = TestTrainerTerm()
+        trainer = step.trainer(tmp_path, 1.0, vertical_sky=True)
+        batch = step.batch()
+        before = copy.deepcopy(trainer.model)
+        got = trainer._train_step(batch)
+        depth = before(torch.cat([batch["image_t"], torch.zeros(2, 2, 16, 64)], dim=1), batch["K"])
+        expected = LogRMSELoss(0.5, 200.0)(depth, batch["depth"], batch["valid"]) + \
+            ground_loss(pop_ground_logit(before), batch["class_id"])
+        assert got == pytest.approx(float(expected), rel=1e-5)
+
+    def test_needs_the_vertical_world_and_is_neutral_in_the_hash(self):
+        with pytest.raises(ConfigError, match="model.vertical_sky.*vertical_world: true"):
+            DepthFCN(inputs="image", widths=(8, 8, 16, 16, 32), vertical_sky=True)
+        run = {"model": {"vertical_world": True}}
+        assert config_hash({"model": {"vertical_world": True, "vertical_sky": False}}) == config_hash(run)
+        assert config_hash({"model": {"vertical_world": True, "vertical_sky": True}}) != config_hash(run)
