@@ -127,9 +127,14 @@ def road_depths(K: torch.Tensor | None, tilt: torch.Tensor | None, batch: int, h
     return road, top
 
 
+def _class_target(class_id: torch.Tensor, classes: tuple[int, ...]) -> torch.Tensor:
+    """Return the float target that is 1 where ``class_id`` is one of ``classes``, else 0."""
+    return torch.isin(class_id, torch.tensor(classes, device=class_id.device)).float()
+
+
 def ground_target(class_id: torch.Tensor) -> torch.Tensor:
     """Return the float (B, 1, H, W) target of the ground logit: 1 where ``class_id`` takes the prior, else 0."""
-    return torch.isin(class_id, torch.tensor(PRIOR_CLASSES, device=class_id.device)).float()
+    return _class_target(class_id, PRIOR_CLASSES)
 
 
 class VerticalWorld(nn.Module):
@@ -287,8 +292,8 @@ def ground_loss(logit: torch.Tensor, class_id: torch.Tensor) -> torch.Tensor:
     bce = nn.functional.binary_cross_entropy_with_logits
     if logit.shape[1] == 1:
         return bce(logit.float(), ground_target(class_id))
-    ground = torch.isin(class_id, torch.tensor(GROUND_CLASSES, device=class_id.device)).float()
-    return bce(logit[:, :1].float(), ground) + bce(logit[:, 1:2].float(), (class_id == C.SKY).float())
+    return bce(logit[:, :1].float(), _class_target(class_id, GROUND_CLASSES)) + \
+        bce(logit[:, 1:2].float(), _class_target(class_id, (C.SKY,)))
 
 
 __all__ = ["CONTACTS", "GROUND_CLASSES", "PRIOR_CLASSES", "TILT_SCALE", "VerticalWorld", "check_contact", "ground_loss",
