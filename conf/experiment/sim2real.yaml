@@ -11,6 +11,8 @@
 # mask and the geometry alone, so that more training teaches where the ground is and not the city's own depth
 # corrections (with the residual, longer runs fit the city and lose the real frames; docs/training.md). Half of
 # the sequences are residential districts and half of the training pairs are recoloured, for variety.
+# Its sky has a score of its own (model.vertical_sky): an upright surface the network is unsure of no longer fades
+# to the far depth with its height (three seeds: real RMSE 7.62 m against 8.60, delta1 0.671 against 0.680).
 # Until 2026-12-18 this recipe was fcn_flow_prior_skip with 20 % drone flights (real delta1 0.485).
 defaults:
   - override /task: train_eval
@@ -18,6 +20,7 @@ defaults:
 
 model:
   vertical_residual: false
+  vertical_sky: true
 
 data:
   # 225 training sequences of 20 frames (4,500 frames), disjoint seeds per split.
