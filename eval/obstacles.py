@@ -83,7 +83,7 @@ class ObstacleSettings:
     max_occlusion: int = 1
     min_lidar_points: int = 5
     box_core: float = 0.5
-    instance_classes: tuple[str, ...] = ("car", "pole", "tree")
+    instance_classes: tuple[str, ...] = ("car", "pole", "tree", "person")
     min_instance_pixels: int = 10
     range_bins_m: tuple[float, ...] = RANGE_BINS_M
 

@@ -56,6 +56,10 @@ world:
   # way: traffic ahead and oncoming. Car paths end at least 6 m behind it. 0: none (the older cities). At 0.15
   # the long recipe reads the real road users better and the rest of the frame a little worse (docs/training.md).
   lane_car_density: 0.0
+  # Probability that a slot of a sidewalk (one every 3-8 m on each side of a road) holds a person standing or
+  # walking there (class `person`; KITTI labels pedestrians and cyclists, the city had none). 0: none (the older
+  # cities).
+  pedestrian_density: 0.0
 # Share of sequences (drawn per sequence, from its own seed stream) whose city is a residential district: the
 # `world` options with `residential`'s on top. KITTI drives through such streets (houses, garages, fences close to
 # a narrow road) as well as through avenues; a city of them alone helps the courtyard and alley frames and hurts

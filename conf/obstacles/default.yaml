@@ -24,7 +24,7 @@ max_occlusion: 1
 min_lidar_points: 5
 box_core: 0.5
 # Virtual city: object instances of these classes (fcndepth/virtual_city/classes.py) with enough pixels.
-instance_classes: [car, pole, tree]
+instance_classes: [car, pole, tree, person]
 min_instance_pixels: 10
 # True-distance bins of the object tables (m).
 range_bins_m: [0.0, 10.0, 20.0, 40.0, 80.0]

@@ -16,6 +16,7 @@ horizontal structures a drone can fly under or into, and sky (no surface within 
 | 7 | overhead | structures above the road: overpass decks, sign gantries and panels, light arms, signal heads |
 | 8 | wall | walls and fences |
 | 9 | sky | no surface hit within the render distance |
+| 10 | person | pedestrians on the sidewalks (``world.pedestrian_density``) |
 """
 
 from __future__ import annotations
@@ -32,9 +33,10 @@ CAR = 6
 OVERHEAD = 7
 WALL = 8
 SKY = 9
+PERSON = 10
 
 CLASS_NAMES: tuple[str, ...] = (
-    "ground", "road", "sidewalk", "building", "pole", "tree", "car", "overhead", "wall", "sky",
+    "ground", "road", "sidewalk", "building", "pole", "tree", "car", "overhead", "wall", "sky", "person",
 )
 NUM_CLASSES = len(CLASS_NAMES)
 
@@ -50,10 +52,11 @@ CLASS_COLORS: tuple[tuple[int, int, int], ...] = (
     (250, 170, 30),   # overhead
     (190, 153, 153),  # wall
     (70, 130, 180),   # sky
+    (220, 20, 60),    # person
 )
 
 # Classes that are obstacles for a moving robot (everything above the ground that is not sky).
-OBSTACLE_CLASSES: frozenset[int] = frozenset({BUILDING, POLE, TREE, CAR, OVERHEAD, WALL})
+OBSTACLE_CLASSES: frozenset[int] = frozenset({BUILDING, POLE, TREE, CAR, OVERHEAD, WALL, PERSON})
 
 
 def class_name(class_id: int) -> str:

@@ -1,4 +1,5 @@
-"""Street furniture along the road grid: lights, trees, parked cars, traffic lights, gantries, overpasses.
+"""Street furniture along the road grid: lights, trees, parked cars, traffic lights, gantries, overpasses, and the
+cars in the lanes and the people on the sidewalks.
 
 Everything is placed in road coordinates (``along`` the road, ``across`` from its centre line) and mapped
 to the world by :class:`_Road`, so one function serves roads along x and along y.
@@ -229,3 +230,46 @@ def lane_cars(prims: PrimitiveList, rng: np.random.Generator, roads: RoadGrid, c
                 across = lane_centre_offset(lane, roads.lane_width_m, road.along_y, sign)
                 for along in _slots(rng, road, lo, hi, 9.0, (6.0, 9.0), 4.0, cfg.lane_car_density):
                     _car(prims, rng, road, along, across, cfg.car_wheels, heading=sign)
+
+
+# A person's clothes and skin (linear albedo): dark to bright tops, mostly dark trousers; light to dark skin.
+CLOTHES = np.array([
+    (0.05, 0.05, 0.06), (0.12, 0.14, 0.22), (0.55, 0.55, 0.56), (0.70, 0.12, 0.10), (0.85, 0.85, 0.82),
+    (0.20, 0.32, 0.55), (0.30, 0.40, 0.22), (0.75, 0.55, 0.20), (0.35, 0.22, 0.15),
+])
+TROUSERS = np.array([(0.06, 0.06, 0.08), (0.10, 0.14, 0.26), (0.22, 0.20, 0.18), (0.40, 0.38, 0.33)])
+SKIN = np.array([(0.80, 0.60, 0.48), (0.62, 0.44, 0.32), (0.40, 0.26, 0.18), (0.22, 0.14, 0.10)])
+# A person's height (m) and the shares of it that the legs and the torso take.
+PERSON_HEIGHT_M, LEG_SHARE, TORSO_SHARE = (1.5, 1.95), 0.47, 0.35
+
+
+@one_instance
+def _person(prims: PrimitiveList, rng: np.random.Generator, road: _Road, along: float, across: float) -> None:
+    """Append a person at (along, across) facing along the road either way: legs (one box, wider when
+    walking), torso and head, ``PERSON_HEIGHT_M`` tall."""
+    height = rng.uniform(*PERSON_HEIGHT_M)
+    yaw = rng.normal(0.0, 0.25) + (np.pi if rng.random() < 0.5 else 0.0)
+    stride = rng.uniform(0.08, 0.3)  # half the legs' extent along the walk: standing to mid-stride
+    legs, torso = LEG_SHARE * height, TORSO_SHARE * height
+    shoulders = rng.uniform(0.19, 0.25)
+    top, trousers = CLOTHES[rng.integers(len(CLOTHES))], TROUSERS[rng.integers(len(TROUSERS))]
+    skin = SKIN[rng.integers(len(SKIN))]
+    road.box(prims, along, across, legs / 2, stride, shoulders * 0.75, legs / 2, C.PERSON, CONCRETE, trousers,
+             yaw=yaw)
+    road.box(prims, along, across, legs + torso / 2, 0.13, shoulders, torso / 2, C.PERSON, CONCRETE, top, yaw=yaw)
+    head = (height - legs - torso) / 2
+    road.ellipsoid(prims, along, across, height - head, head * 0.8, head * 0.8, head, C.PERSON, CONCRETE, skin,
+                   yaw=yaw)
+
+
+def pedestrians(prims: PrimitiveList, rng: np.random.Generator, roads: RoadGrid, cfg: WorldConfig,
+                closures: tuple[Closure, ...] = ()) -> None:
+    """Append people on the sidewalks of every road of ``roads``: each side has a slot every 3-8 m, away from the
+    crossings and closed stretches, which holds a person (:func:`_person`) with probability
+    ``cfg.pedestrian_density``, anywhere across the sidewalk but its outer 0.4 m."""
+    lo, hi = -cfg.size_m / 2, cfg.size_m / 2
+    for road in _roads(roads, closures):
+        for side in (-1.0, 1.0):
+            for along in _slots(rng, road, lo, hi, 8.0, (3.0, 8.0), 2.0, cfg.pedestrian_density):
+                inward = rng.uniform(0.4, max(0.4, road.sidewalk - 0.4))
+                _person(prims, rng, road, along, side * (road.half + inward))

@@ -63,6 +63,10 @@ class WorldConfig:
             from the crossings) holds a car standing in it, heading the lane's way: the traffic ahead and
             oncoming that a driving camera sees (:func:`~fcndepth.virtual_city.props.lane_cars`). 0 draws nothing
             (the city of older versions); car paths keep clear of these cars (``trajectory.collides``).
+        pedestrian_density: probability that a slot of a sidewalk (one every 3-8 m on each side of every road,
+            away from the crossings) holds a person standing or walking there, facing along the road
+            (:func:`~fcndepth.virtual_city.props.pedestrians`; class ``person``). 0 draws nothing (the city of
+            older versions).
     """
 
     size_m: float = 640.0
@@ -80,6 +84,7 @@ class WorldConfig:
     approach_fraction: float = 0.0
     car_wheels: bool = False
     lane_car_density: float = 0.0
+    pedestrian_density: float = 0.0
 
     def __post_init__(self) -> None:
         self.block_m = tuple(float(v) for v in self.block_m)
@@ -103,6 +108,7 @@ class WorldConfig:
             ("closed_street_fraction", 0.0 <= self.closed_street_fraction <= 1.0, "within [0, 1]"),
             ("approach_fraction", 0.0 <= self.approach_fraction <= 1.0, "within [0, 1]"),
             ("lane_car_density", 0.0 <= self.lane_car_density <= 1.0, "within [0, 1]"),
+            ("pedestrian_density", 0.0 <= self.pedestrian_density <= 1.0, "within [0, 1]"),
         ]
         for name, ok, expected in checks:
             if not ok:
@@ -414,7 +420,7 @@ def _closed_streets(prims: PrimitiveList, rng: np.random.Generator, roads: RoadG
 
 def generate_world(seed: int, cfg: WorldConfig | None = None) -> World:
     """Return the city that ``seed`` makes (the same seed and config always give the same city)."""
-    from fcndepth.virtual_city.props import lane_cars, street_props
+    from fcndepth.virtual_city.props import lane_cars, pedestrians, street_props
 
     cfg = cfg or WorldConfig()
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7C17]))
@@ -431,4 +437,6 @@ def generate_world(seed: int, cfg: WorldConfig | None = None) -> World:
     # Drawn last, and not at all at density 0, so that the rest of the city is the same either way.
     if cfg.lane_car_density > 0:
         lane_cars(prims, rng, roads, cfg, closures)
+    if cfg.pedestrian_density > 0:
+        pedestrians(prims, rng, roads, cfg, closures)
     return World(seed=int(seed), config=cfg, prims=prims.freeze(), roads=roads, closures=closures)

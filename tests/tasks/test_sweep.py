@@ -264,7 +264,8 @@ class TestSweepTask:
         sweep = _run(compose([f"ckpt={ckpt}", "task.references=[]"]))
         evaluate = _run(compose([f"ckpt={ckpt}", "task=evaluate", "task.progress=false", "task.references=[]", "~real"],
                                 experiment=None))
-        # Every rendered car, pole and tree instance with 10 valid pixels or more within 80 m, counted from the items.
+        # Every rendered car, pole, tree and person instance with 10 valid pixels or more within 80 m, counted from
+        # the items.
         dataset = instantiate(compose().data).dataset("test")
         expected = 0
         for i in range(len(dataset)):
@@ -274,7 +275,8 @@ class TestSweepTask:
             for instance in np.unique(ids[valid]):
                 on = valid & (ids == instance)
                 kind = CLASS_NAMES[np.bincount(cls[on]).argmax()]
-                expected += int(on.sum() >= 10 and kind in ("car", "pole", "tree") and np.median(depth[on]) <= 80.0)
+                counted = kind in ("car", "pole", "tree", "person")
+                expected += int(on.sum() >= 10 and counted and np.median(depth[on]) <= 80.0)
         assert expected > 0
         name = sweep["rows"][0]["model"]
         assert {r["object_n"] for r in sweep["rows"]} == {expected}
