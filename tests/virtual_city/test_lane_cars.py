@@ -1,4 +1,5 @@
-"""Cars standing in the driving lanes (``world.lane_car_density``) and the car paths that keep clear of them."""
+"""Cars standing in the driving lanes (``world.lane_car_density``) and the car paths that keep clear of them (the
+option's keys: test_neutral_options.py)."""
 
 from __future__ import annotations
 
@@ -8,11 +9,9 @@ import numpy as np
 import pytest
 import torch
 
-from fcndepth.checkpoint import config_hash
 from fcndepth.errors import ConfigError
 from fcndepth.virtual_city import classes as C
 from fcndepth.virtual_city import world as W
-from fcndepth.virtual_city.config import GeneratorConfig
 from fcndepth.virtual_city.props import _Road, _slots
 from fcndepth.virtual_city.trajectory import CLEAR_AHEAD_M, sample_trajectory
 
@@ -39,17 +38,10 @@ def _road_of(roads: W.RoadGrid, x: float, y: float) -> tuple[bool, int, float, f
 
 
 class TestLaneCars:
-    def test_off_draws_nothing_and_keeps_the_hashes(self):
+    def test_off_draws_nothing(self):
         plain = W.generate_world(7, CITY)
         off = W.generate_world(7, replace(CITY, lane_car_density=0.0))
         assert torch.equal(plain.prims.center, off.prims.center) and torch.equal(plain.prims.yaw, off.prims.yaw)
-        assert "lane_car_density" not in GeneratorConfig().to_dict()["world"]
-        assert GeneratorConfig(world={"lane_car_density": 0.0}).key() == GeneratorConfig().key()
-        assert GeneratorConfig(world={"lane_car_density": 0.1}).key() != GeneratorConfig().key()
-        run = {"data": {"world": {"block_m": [45, 95]}}}
-        neutral = {"data": {"world": {"block_m": [45, 95], "lane_car_density": 0.0}}}
-        busy = {"data": {"world": {"block_m": [45, 95], "lane_car_density": 0.1}}}
-        assert config_hash(neutral) == config_hash(run) != config_hash(busy)
 
     def test_the_rest_of_the_city_is_the_same(self):
         plain = W.generate_world(5, CITY)

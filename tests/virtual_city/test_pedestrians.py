@@ -1,4 +1,4 @@
-"""People on the sidewalks (``world.pedestrian_density``, class ``person``)."""
+"""People on the sidewalks (``world.pedestrian_density``, class ``person``); its keys: test_neutral_options.py."""
 
 from __future__ import annotations
 
@@ -8,12 +8,10 @@ import numpy as np
 import pytest
 import torch
 
-from fcndepth.checkpoint import config_hash
 from fcndepth.errors import ConfigError
 from fcndepth.models.vertical import PRIOR_CLASSES
 from fcndepth.virtual_city import classes as C
 from fcndepth.virtual_city import world as W
-from fcndepth.virtual_city.config import GeneratorConfig
 from fcndepth.virtual_city.props import PERSON_HEIGHT_M, _person, _Road
 from tests.virtual_city.helpers import kitti_k, level_pose, renderer
 
@@ -43,17 +41,10 @@ def _sidewalk_offset(roads: W.RoadGrid, x: float, y: float) -> float | None:
 
 
 class TestPedestrians:
-    def test_off_draws_nothing_and_keeps_the_hashes(self):
+    def test_off_draws_nothing(self):
         plain = W.generate_world(7, CITY)
         off = W.generate_world(7, replace(CITY, pedestrian_density=0.0))
         assert torch.equal(plain.prims.center, off.prims.center) and not _people(off)
-        assert "pedestrian_density" not in GeneratorConfig().to_dict()["world"]
-        assert GeneratorConfig(world={"pedestrian_density": 0.0}).key() == GeneratorConfig().key()
-        assert GeneratorConfig(world={"pedestrian_density": 0.2}).key() != GeneratorConfig().key()
-        run = {"data": {"world": {"block_m": [45, 95]}}}
-        neutral = {"data": {"world": {"block_m": [45, 95], "pedestrian_density": 0.0}}}
-        busy = {"data": {"world": {"block_m": [45, 95], "pedestrian_density": 0.2}}}
-        assert config_hash(neutral) == config_hash(run) != config_hash(busy)
 
     def test_the_rest_of_the_city_is_the_same(self):
         plain = W.generate_world(5, CITY)
