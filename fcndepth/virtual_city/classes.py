@@ -2,7 +2,8 @@
 
 The ids are small integers stored as an 8-bit grey PNG. They follow what an obstacle detector needs to
 tell apart: drivable and walkable ground, fixed structures, thin vertical obstacles, vegetation, vehicles,
-horizontal structures a drone can fly under or into, and sky (no surface within the render distance).
+horizontal structures a drone can fly under or into, sky (no surface within the render distance), and people
+(id 10, after the sky: added later, so that the older ids and class PNGs keep their meaning).
 
 | id | name | what |
 |---|---|---|
