@@ -6,10 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from fcndepth.checkpoint import config_hash
 from fcndepth.errors import ConfigError
 from fcndepth.virtual_city import classes as C
-from fcndepth.virtual_city.config import GeneratorConfig
 from fcndepth.virtual_city.trajectory import collides, sample_trajectory
 from fcndepth.virtual_city.world import WorldConfig, generate_world, road_segments
 from tests.virtual_city.helpers import kitti_k, renderer
@@ -28,18 +26,11 @@ def _closure_box(world, closure):
 
 
 class TestClosedStreets:
-    def test_off_draws_nothing_and_keeps_the_hashes(self):
+    def test_off_draws_nothing(self):
         plain = generate_world(7)
         off = generate_world(7, WorldConfig(closed_street_fraction=0.0, approach_fraction=0.3))
         assert off.closures == () and torch.equal(plain.prims.center, off.prims.center)
-        # The neutral values stay out of the dataset key and of a run's config hash; any other value enters both.
-        assert "closed_street_fraction" not in GeneratorConfig().to_dict()["world"]
-        assert GeneratorConfig(world={"closed_street_fraction": 0.0}).key() == GeneratorConfig().key()
-        assert GeneratorConfig(world={"closed_street_fraction": 0.2}).key() != GeneratorConfig().key()
-        run = {"data": {"height": 128, "world": {"block_m": [45, 95]}}}
-        neutral = {"data": {"height": 128, "world": {"block_m": [45, 95], "closed_street_fraction": 0.0}}}
-        closed = {"data": {"height": 128, "world": {"block_m": [45, 95], "closed_street_fraction": 0.2}}}
-        assert config_hash(neutral) == config_hash(run) != config_hash(closed)
+        # The option's dataset key and run hash: test_neutral_options.py.
 
     def test_every_long_segment_closed_kerb_to_kerb(self):
         world = generate_world(3, CLOSED)

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 import torch
 
-from fcndepth.checkpoint import config_hash
 from fcndepth.virtual_city import classes as C
 from fcndepth.virtual_city import world as W
 from fcndepth.virtual_city.config import GeneratorConfig
@@ -128,18 +127,7 @@ class TestWheels:
         assert yaws == {0, 1}  # cars on roads along x and along y
 
 
-class TestKeys:
-    def test_neutral_values_keep_the_dataset_key_and_the_run_hash(self):
-        base = GeneratorConfig()
-        off = GeneratorConfig(ambient_occlusion=False, world={"car_wheels": False})
-        assert off.key() == base.key()
-        assert GeneratorConfig(ambient_occlusion=True).key() != base.key()
-        assert GeneratorConfig(world={"car_wheels": True}).key() != base.key()
-        cfg = {"model": {}, "trainer": {}, "data": {"world": {}}}
-        neutral = {"model": {}, "trainer": {}, "data": {"ambient_occlusion": False, "world": {"car_wheels": False}}}
-        assert config_hash(neutral) == config_hash(cfg)
-        assert config_hash({**cfg, "data": {"ambient_occlusion": True, "world": {}}}) != config_hash(cfg)
-
+class TestAmbientMap:
     def test_sequence_renderer_builds_the_map_only_when_asked(self):
         cfg = GeneratorConfig(height=16, width=48, sequences={"train": 1}, drone_fraction=0.0,
                               world={"size_m": 200.0})
