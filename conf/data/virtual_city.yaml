@@ -31,6 +31,10 @@ shadow_texel_m: 0.4
 # Darken the ground's ambient (sky) light where objects standing on it hide the sky: the dark strip under a parked
 # car and along the foot of a wall (fcndepth/virtual_city/render.py: AmbientOcclusionMap; docs/virtual_city.md).
 ambient_occlusion: false
+# Share of sequences (drawn per sequence, from its own seed stream) whose ground is dappled by the shadows of
+# foliage out of view, as KITTI's residential streets are (render.py: CanopyShadows; docs/virtual_city.md). 0: none
+# (the older sets, left out of the hash).
+canopy_shadow_fraction: 0.0
 # City generator (fcndepth/virtual_city/world.py: WorldConfig).
 world:
   size_m: 640.0

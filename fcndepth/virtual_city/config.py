@@ -12,7 +12,7 @@ import numpy as np
 from fcndepth.errors import ConfigError
 from fcndepth.virtual_city.effects import EffectsConfig
 from fcndepth.virtual_city.neutral import NEUTRAL_GENERATOR, NEUTRAL_WORLD, RESIDENTIAL_KEYS
-from fcndepth.virtual_city.render import check_resolution
+from fcndepth.virtual_city.render import CanopyShadows, check_resolution
 from fcndepth.virtual_city.world import WorldConfig
 
 # Bump when the renderer's output changes for the same config, so stale folders are never reused
@@ -37,6 +37,9 @@ class GeneratorConfig:
         shadow_texel_m: size of a shadow-map texel on the ground.
         ambient_occlusion: darken the ground's ambient light where objects standing on it hide the sky (under
             parked cars, along walls; :class:`~fcndepth.virtual_city.render.AmbientOcclusionMap`).
+        canopy_shadow_fraction: share of sequences (drawn per sequence, from its own seed stream) whose ground is
+            dappled by the shadows of foliage out of view (:class:`~fcndepth.virtual_city.render.CanopyShadows`;
+            :meth:`canopy` draws its coverage and sizes).
         world: the city generator's parameters (:class:`WorldConfig`).
         effects: image effects (:class:`EffectsConfig`).
         residential_fraction: share of sequences (drawn per sequence) whose city is a residential district: built
@@ -57,6 +60,7 @@ class GeneratorConfig:
     shadows: bool = True
     shadow_texel_m: float = 0.4
     ambient_occlusion: bool = False
+    canopy_shadow_fraction: float = 0.0
     world: WorldConfig = field(default_factory=WorldConfig)
     effects: EffectsConfig = field(default_factory=EffectsConfig)
     residential_fraction: float = 0.0
@@ -83,6 +87,7 @@ class GeneratorConfig:
             ("frames_per_sequence", 1 <= self.frames_per_sequence <= 100000, "an integer >= 1"),
             ("drone_fraction", 0.0 <= self.drone_fraction <= 1.0, "within [0, 1]"),
             ("residential_fraction", 0.0 <= self.residential_fraction <= 1.0, "within [0, 1]"),
+            ("canopy_shadow_fraction", 0.0 <= self.canopy_shadow_fraction <= 1.0, "within [0, 1]"),
             ("max_depth_m", 1.0 <= self.max_depth_m <= 255.0, "within [1, 255] (KITTI depth PNGs end at 256 m)"),
             ("render_distance_m", self.render_distance_m >= self.max_depth_m, "at least max_depth_m"),
             ("fps", 0.5 <= self.fps <= 1000.0, "within [0.5, 1000]"),
@@ -127,6 +132,22 @@ class GeneratorConfig:
             return False
         seq = np.random.SeedSequence([*self.sequence_seed(split, index).entropy, zlib.crc32(b"residential")])
         return bool(np.random.default_rng(seq).random() < self.residential_fraction)
+
+    def canopy(self, split: str, index: int) -> CanopyShadows | None:
+        """Return the canopy shadows of sequence ``index`` of ``split``, or None where it has none (its own seed
+        stream, as :meth:`is_residential`'s: the other draws of a sequence are those of a set without them).
+
+        A canopy leaves 15-50 % of the ground in shadow, in crown patches of 4-12 m with gaps of 0.4-1.2 m
+        between the leaves.
+        """
+        if not self.canopy_shadow_fraction:
+            return None
+        seq = np.random.SeedSequence([*self.sequence_seed(split, index).entropy, zlib.crc32(b"canopy")])
+        rng = np.random.default_rng(seq)
+        if rng.random() >= self.canopy_shadow_fraction:
+            return None
+        return CanopyShadows(coverage=float(rng.uniform(0.15, 0.5)), leaf_m=float(rng.uniform(0.4, 1.2)),
+                             patch_m=float(rng.uniform(4.0, 12.0)), seed=int(rng.integers(0, 2**16)))
 
     def key(self) -> str:
         """Return a 12-hex-digit hash of :meth:`to_dict`: the name of the dataset folder."""

@@ -11,6 +11,6 @@ with the newer yaml. Plain data with no imports: the checkpoint module reads it 
 NEUTRAL_WORLD = {"closed_street_fraction": 0.0, "approach_fraction": 0.0, "car_wheels": False,
                  "lane_car_density": 0.0, "pedestrian_density": 0.0}
 # GeneratorConfig options (``data.*``).
-NEUTRAL_GENERATOR = {"ambient_occlusion": False}
+NEUTRAL_GENERATOR = {"ambient_occlusion": False, "canopy_shadow_fraction": 0.0}
 # The residential districts' options: all left out while ``residential_fraction`` is 0.
 RESIDENTIAL_KEYS = ("residential_fraction", "residential")

@@ -5,7 +5,8 @@ camera-z depth (inf on sky), spherical range, per-pixel class id and object inst
 from a shadow map: for each texel of a grid on the ground plane, a ray towards the sun records the height of
 the highest occluder; a point is shadowed where its texel's occluder lies above it. The ambient (sky) light of
 the ground can be occluded as well (:class:`AmbientOcclusionMap`, ``data.ambient_occlusion``): dark under a
-parked car and along the foot of a wall, as a real road is.
+parked car and along the foot of a wall, as a real road is. Foliage out of view can dapple the ground with
+shadows as well (:class:`CanopyShadows`, ``data.canopy_shadow_fraction``).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import torch.nn.functional as F
 
 from fcndepth.errors import ConfigError
 from fcndepth.virtual_city import classes as C
+from fcndepth.virtual_city.noise import fade, noise2_octaves
 from fcndepth.virtual_city.raycast import (
     box_corners,
     cast_rects,
@@ -193,6 +195,56 @@ class AmbientOcclusionMap:
         return 1 - h[0, 0, 0]
 
 
+# Points of the noise lattice (drawn once per canopy from its seed) whose density sets the shadow threshold.
+CANOPY_THRESHOLD_SAMPLES = 16384
+
+
+@dataclass
+class CanopyShadows:
+    """Dappled shadows on the ground of foliage that stands out of view (KITTI's residential streets lie under
+    trees whose crowns the camera does not see): a pure function of the ground point, so a static shadow stays
+    put from frame to frame and the flow stays exact.
+
+    Crown-sized patches (``patch_m``) mixed with leaf-sized gaps (``leaf_m``) give a density; the ground is in
+    shadow where the density exceeds the threshold that leaves ``coverage`` of the ground in shadow (a quantile
+    over :data:`CANOPY_THRESHOLD_SAMPLES` points). The leaves fade to their mean where a pixel's footprint
+    outgrows them, and the shadow's edge softens with them, so distant dapples do not shimmer. Only the sun's
+    light is taken (as by the shadow map): an overcast sky shows them faintly.
+    """
+
+    coverage: float
+    leaf_m: float
+    patch_m: float
+    seed: int
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.coverage < 1.0:
+            raise ConfigError(f"canopy coverage: expected a share in (0, 1), got {self.coverage!r}")
+        if not (self.leaf_m > 0 and self.patch_m > 0):
+            raise ConfigError(f"canopy leaf_m, patch_m: expected sizes > 0 m, got {self.leaf_m!r}, {self.patch_m!r}")
+        gen = torch.Generator().manual_seed(int(self.seed))
+        span = 256.0 * max(self.leaf_m, self.patch_m)  # the lattice's period at the coarser scale
+        xy = torch.rand(2, CANOPY_THRESHOLD_SAMPLES, generator=gen) * span
+        self.threshold = float(torch.quantile(self._density(xy[0], xy[1], None), 1.0 - self.coverage))
+
+    def _density(self, x: torch.Tensor, y: torch.Tensor, footprint_m: torch.Tensor | None) -> torch.Tensor:
+        patch, leaf = noise2_octaves(x, y, (self.patch_m, self.leaf_m), (self.seed, self.seed + 1))
+        if footprint_m is not None:
+            leaf = 0.5 + fade(self.leaf_m, footprint_m) * (leaf - 0.5)
+        return 0.6 * patch + 0.4 * leaf
+
+    def shadow(self, x: torch.Tensor, y: torch.Tensor, footprint_m: torch.Tensor) -> torch.Tensor:
+        """Return the (N,) shadow fraction (0 lit .. 1 dark) at ground points (x, y) seen with pixel footprint
+        ``footprint_m`` (m)."""
+        density = self._density(x, y, footprint_m)
+        soft = 0.03 + 0.12 * (1.0 - fade(self.leaf_m, footprint_m))
+        return ((density - self.threshold) / soft + 0.5).clamp(0, 1)
+
+    def to_dict(self) -> dict:
+        """Return the canopy as plain JSON-ready values (for a sequence's metadata)."""
+        return {"coverage": self.coverage, "leaf_m": self.leaf_m, "patch_m": self.patch_m, "seed": self.seed}
+
+
 class Renderer:
     """Renders views of one world under one lighting.
 
@@ -217,6 +269,7 @@ class Renderer:
         self.render_distance_m = float(render_distance_m)
         self.shadow_map: ShadowMap | None = None
         self.ambient_map: AmbientOcclusionMap | None = None
+        self.canopy: CanopyShadows | None = None
 
     def build_ambient_occlusion(self, region: tuple[float, float, float, float], texel_m: float = 0.2) -> None:
         """Compute the ambient occlusion of the ground over ``region`` = (x0, x1, y0, y1) metres (once per
@@ -272,8 +325,8 @@ class Renderer:
         pg, po = p[: len(gi)], p[len(gi):]
         # Pixel footprint on the surface (m): grows with distance and with grazing incidence.
         cos_g = unit[gi, 2].abs().clamp_min(0.02)
-        albedo_g, ground_cls = ground_albedo(pg[:, 0], pg[:, 1], (t[gi] * norm[gi] / f) / cos_g.sqrt(),
-                                             self.world.roads, self.world.seed)
+        footprint_g = (t[gi] * norm[gi] / f) / cos_g.sqrt()
+        albedo_g, ground_cls = ground_albedo(pg[:, 0], pg[:, 1], footprint_g, self.world.roads, self.world.seed)
         normal_g = torch.zeros(len(gi), 3, device=self.device)
         normal_g[:, 2] = 1.0
         ids = prim[oi]
@@ -287,6 +340,10 @@ class Renderer:
             sd = self.light.sun_dir
             slope = sd[2] / max(1e-3, (sd[0] ** 2 + sd[1] ** 2) ** 0.5)
             shadow = self.shadow_map.shadow(p, 0.15 + 1.5 * self.shadow_map.texel_m * min(slope, 4.0))
+        if self.canopy is not None:
+            dapple = self.canopy.shadow(pg[:, 0], pg[:, 1], footprint_g)
+            dapple = torch.cat((dapple, torch.zeros(len(oi), device=p.device)))  # the ground's only
+            shadow = dapple if shadow is None else 1 - (1 - shadow) * (1 - dapple)
         ambient = None
         if self.ambient_map is not None:
             ambient = torch.cat((self.ambient_map.ambient(pg), torch.ones(len(oi), device=self.device)))

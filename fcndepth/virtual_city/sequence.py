@@ -15,7 +15,7 @@ import torch
 from fcndepth.virtual_city.config import GeneratorConfig
 from fcndepth.virtual_city.effects import SequenceEffects, apply_camera, apply_haze, sample_effects
 from fcndepth.virtual_city.flow import flow_from_depth
-from fcndepth.virtual_city.render import Renderer
+from fcndepth.virtual_city.render import CanopyShadows, Renderer
 from fcndepth.virtual_city.shading import Lighting, sample_lighting
 from fcndepth.virtual_city.trajectory import Trajectory, sample_intrinsics, sample_trajectory
 from fcndepth.virtual_city.world import World, generate_world
@@ -41,6 +41,7 @@ class SequencePlan:
     num_frames: int
     fps: float
     residential: bool = False
+    canopy: CanopyShadows | None = None
 
     def poses(self) -> np.ndarray:
         """Return the (N, 4, 4) T_world_cam of the sequence's frames."""
@@ -48,8 +49,10 @@ class SequencePlan:
 
     def metadata(self, cfg: GeneratorConfig) -> dict:
         """Return the JSON metadata of the sequence: config, seeds, trajectory, lighting, effects (and whether its
-        city is residential, in sets that have residential sequences)."""
+        city is residential, and its canopy shadows, in sets that have them)."""
         district = {"residential": self.residential} if cfg.residential_fraction else {}
+        if cfg.canopy_shadow_fraction:
+            district["canopy"] = self.canopy.to_dict() if self.canopy is not None else None
         return {**district,
             "generator": cfg.to_dict(), "config_key": cfg.key(), "split": self.split, "index": self.index,
             "seed_entropy": [int(cfg.seed), self.split, self.index], "world_seed": self.world.seed,
@@ -72,11 +75,13 @@ def plan_sequence(cfg: GeneratorConfig, split: str, index: int) -> SequencePlan:
     traj = sample_trajectory(rng, world, num_frames / cfg.fps, drone)
     K = sample_intrinsics(rng, cfg.height, cfg.width)
     effects = sample_effects(rng, cfg.effects)
-    return SequencePlan(split, index, world, lighting, traj, K, effects, num_frames, cfg.fps, residential)
+    return SequencePlan(split, index, world, lighting, traj, K, effects, num_frames, cfg.fps, residential,
+                        cfg.canopy(split, index))
 
 
 def make_renderer(cfg: GeneratorConfig, plan: SequencePlan, device: str | torch.device = "cpu") -> Renderer:
-    """Return the renderer of a sequence, with its shadow map covering the trajectory plus a margin."""
+    """Return the renderer of a sequence, with its shadow map covering the trajectory plus a margin (and its canopy
+    shadows, if it has them)."""
     renderer = Renderer(plan.world, plan.lighting, cfg.height, cfg.width, cfg.render_distance_m, device)
     pos = plan.trajectory.positions(np.arange(plan.num_frames) / plan.fps)
 
@@ -87,6 +92,7 @@ def make_renderer(cfg: GeneratorConfig, plan: SequencePlan, device: str | torch.
         renderer.build_shadows(region(SHADOW_MARGIN_M), cfg.shadow_texel_m)
     if cfg.ambient_occlusion:
         renderer.build_ambient_occlusion(region(AMBIENT_MARGIN_M), AMBIENT_TEXEL_M)
+    renderer.canopy = plan.canopy
     return renderer
 
 

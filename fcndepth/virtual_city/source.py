@@ -72,6 +72,7 @@ class VirtualCitySource:
         shadows: cast shadows.
         shadow_texel_m: shadow-map texel size.
         ambient_occlusion: darken the ground's ambient light under and beside the objects standing on it.
+        canopy_shadow_fraction: share of sequences whose ground is dappled by the shadows of foliage out of view.
         world: city generator options (``fcndepth.virtual_city.world.WorldConfig``).
         effects: image effects (``fcndepth.virtual_city.effects.EffectsConfig``).
         residential_fraction: share of sequences whose city is a residential district (``residential``).
@@ -86,7 +87,8 @@ class VirtualCitySource:
                  render_width: int | None = None, sequences: dict | None = None, frames_per_sequence: int = 20,
                  seed: int = 0, drone_fraction: float = 0.3, max_depth_m: float = 200.0,
                  render_distance_m: float = 300.0, fps: float = 10.0, shadows: bool = True,
-                 shadow_texel_m: float = 0.4, ambient_occlusion: bool = False, world: dict | None = None,
+                 shadow_texel_m: float = 0.4, ambient_occlusion: bool = False,
+                 canopy_shadow_fraction: float = 0.0, world: dict | None = None,
                  effects: dict | None = None, residential_fraction: float = 0.0, residential: dict | None = None,
                  fit: str = "resize", auto_prepare: bool = True, workers: int = 1, device: str = "cpu") -> None:
         if fit not in FITS:
@@ -105,6 +107,7 @@ class VirtualCitySource:
             frames_per_sequence=int(frames_per_sequence), seed=int(seed), drone_fraction=float(drone_fraction),
             max_depth_m=float(max_depth_m), render_distance_m=float(render_distance_m), fps=float(fps),
             shadows=bool(shadows), shadow_texel_m=float(shadow_texel_m), ambient_occlusion=bool(ambient_occlusion),
+            canopy_shadow_fraction=float(canopy_shadow_fraction),
             world=dict(_plain(world) or {}), effects=dict(_plain(effects) or {}),
             residential_fraction=float(residential_fraction), residential=dict(_plain(residential) or {}),
         )

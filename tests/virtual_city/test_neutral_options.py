@@ -12,7 +12,7 @@ from fcndepth.virtual_city.neutral import NEUTRAL_GENERATOR, NEUTRAL_WORLD
 # A value of each option that changes the city (``data.world.*``) or the rendering (``data.*``).
 BUSY_WORLD = {"closed_street_fraction": 0.25, "approach_fraction": 0.25, "car_wheels": True,
               "lane_car_density": 0.1, "pedestrian_density": 0.2}
-BUSY_GENERATOR = {"ambient_occlusion": True}
+BUSY_GENERATOR = {"ambient_occlusion": True, "canopy_shadow_fraction": 0.5}
 RUN = {"model": {}, "trainer": {}, "data": {"height": 128, "world": {"block_m": [45, 95]}}}
 
 
