@@ -62,7 +62,7 @@ world:
   lane_car_density: 0.0
   # Probability that a slot of a sidewalk (one every 3-8 m on each side of a road) holds a person standing or
   # walking there (class `person`; KITTI labels pedestrians and cyclists, the city had none). 0: none (the older
-  # cities).
+  # cities). +experiment=sim2real sets 0.3 (docs/training.md).
   pedestrian_density: 0.0
 # Share of sequences (drawn per sequence, from its own seed stream) whose city is a residential district: the
 # `world` options with `residential`'s on top. KITTI drives through such streets (houses, garages, fences close to

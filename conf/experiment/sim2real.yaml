@@ -13,6 +13,8 @@
 # the sequences are residential districts and half of the training pairs are recoloured, for variety.
 # Its sky has a score of its own (model.vertical_sky): an upright surface the network is unsure of no longer fades
 # to the far depth with its height (three seeds: real RMSE 7.62 m against 8.60, delta1 0.671 against 0.680).
+# Its city has people on the sidewalks (data.world.pedestrian_density; KITTI labels pedestrians among its road users
+# and the city had none): three seeds each, real delta1 0.679 against 0.671, the road users 0.272 against 0.292.
 # Until 2026-12-18 this recipe was fcn_flow_prior_skip with 20 % drone flights (real delta1 0.485).
 defaults:
   - override /task: train_eval
@@ -31,6 +33,8 @@ data:
   # KITTI is a car camera, and the vertical world assumes one 1.65 m above a level road: no drone flights.
   drone_fraction: 0.0
   residential_fraction: 0.5
+  world:
+    pedestrian_density: 0.3
 
 trainer:
   epochs: 3
