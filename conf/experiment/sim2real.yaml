@@ -1,6 +1,6 @@
 # @package _global_
 # The long recipe (docs/training.md, "sim2real"): train on a large virtual city of car sequences only, then score
-# the checkpoint on the synthetic test split and on real KITTI frames, beside the flat road. About 30 minutes on
+# the checkpoint on the synthetic test split and on real KITTI frames, beside the flat road. 30-40 minutes on
 # 2 CPU cores (at most an hour); the same config runs on a GPU or under torchrun.
 #   python -m fcndepth +experiment=sim2real
 #   python -m fcndepth +experiment=sim2real hydra.run.dir=RUN trainer.resume=auto    # continue a killed run
