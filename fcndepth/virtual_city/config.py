@@ -130,8 +130,7 @@ class GeneratorConfig:
         a sequence are those of a set without residential sequences)."""
         if not self.residential_fraction:
             return False
-        seq = np.random.SeedSequence([*self.sequence_seed(split, index).entropy, zlib.crc32(b"residential")])
-        return bool(np.random.default_rng(seq).random() < self.residential_fraction)
+        return bool(self._own_stream(split, index, "residential").random() < self.residential_fraction)
 
     def canopy(self, split: str, index: int) -> CanopyShadows | None:
         """Return the canopy shadows of sequence ``index`` of ``split``, or None where it has none (its own seed
@@ -142,8 +141,7 @@ class GeneratorConfig:
         """
         if not self.canopy_shadow_fraction:
             return None
-        seq = np.random.SeedSequence([*self.sequence_seed(split, index).entropy, zlib.crc32(b"canopy")])
-        rng = np.random.default_rng(seq)
+        rng = self._own_stream(split, index, "canopy")
         if rng.random() >= self.canopy_shadow_fraction:
             return None
         return CanopyShadows(coverage=float(rng.uniform(0.15, 0.5)), leaf_m=float(rng.uniform(0.4, 1.2)),
@@ -153,6 +151,12 @@ class GeneratorConfig:
         """Return a 12-hex-digit hash of :meth:`to_dict`: the name of the dataset folder."""
         text = json.dumps(self.to_dict(), sort_keys=True, default=list)
         return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+    def _own_stream(self, split: str, index: int, name: str) -> np.random.Generator:
+        """Return a generator for the draws ``name`` of sequence ``index`` of ``split``, apart from the sequence's
+        main stream (:meth:`sequence_seed`), so that an option drawing from it changes none of the other draws."""
+        seq = np.random.SeedSequence([*self.sequence_seed(split, index).entropy, zlib.crc32(name.encode())])
+        return np.random.default_rng(seq)
 
     def sequence_seed(self, split: str, index: int) -> np.random.SeedSequence:
         """Return the seed sequence of sequence ``index`` of ``split`` (disjoint across splits and indices)."""
